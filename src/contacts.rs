@@ -1,0 +1,180 @@
+//! Overlap and contact diagnostics of a packing, computed from positions (never from a solver's contacts).
+//!
+//! For a pair i, j with centre distance D the overlap is δ = r_i + r_j − D (δ > 0 when the spheres
+//! interpenetrate); it is reported relative to the smaller radius, δ / min(r_i, r_j). A pair is a contact
+//! when its surface gap −δ is at most `tolerance_rel · min(r_i, r_j)`. The coordination number is
+//! 2·contacts/N. Wall penetration is the depth a sphere reaches past a box face, relative to its radius.
+//!
+//! The overlap-corrected volume fraction subtracts the exact lens volume of every overlapping pair,
+//! V = π (r_i + r_j − D)² (D² + 2D(r_i + r_j) − 3(r_i − r_j)²) / (12 D), and the cap of every sphere beyond
+//! a wall, V = π h² (3r − h)/3 for penetration depth h (triple overlaps, second order in δ, are neglected).
+//! Pairs are found with the cell grid of [`crate::grid`], so the cost is linear in N.
+
+use serde::Serialize;
+
+use crate::grid::CellGrid;
+use crate::packing::Packing;
+
+/// Overlap and contact statistics.
+#[derive(Debug, Clone, Copy, Default, Serialize, PartialEq)]
+pub struct Diagnostics {
+    /// Largest δ / min(r_i, r_j) over all pairs (0 when nothing overlaps).
+    pub max_overlap_rel: f64,
+    /// Mean δ / min(r_i, r_j) over the overlapping pairs (0 when none).
+    pub mean_overlap_rel: f64,
+    /// Number of pairs with δ > 0.
+    pub overlapping_pairs: usize,
+    /// Number of pairs within the contact tolerance.
+    pub contacts: usize,
+    /// Mean number of contacts per sphere, 2·contacts/N.
+    pub coordination: f64,
+    /// Largest wall penetration relative to the sphere's radius.
+    pub max_wall_penetration_rel: f64,
+    /// Nominal volume fraction Σ V_i / V_box.
+    pub volume_fraction: f64,
+    /// Volume fraction with pair lenses and wall caps removed.
+    pub volume_fraction_corrected: f64,
+}
+
+/// Computes the diagnostics of a packing; `tolerance_rel` is the contact gap relative to the smaller radius.
+pub fn diagnose(packing: &Packing, tolerance_rel: f64) -> Diagnostics {
+    let spheres = &packing.spheres;
+    let n = spheres.len();
+    let mut d = Diagnostics {
+        volume_fraction: packing.volume_fraction(),
+        ..Diagnostics::default()
+    };
+    if n == 0 {
+        return d;
+    }
+    let r_min = spheres.iter().map(|s| s.radius).fold(f64::INFINITY, f64::min);
+    let margin = 0.5 * tolerance_rel.max(0.0) * r_min;
+    let mut grid = CellGrid::new(packing.box_min, packing.box_max, 2.0 * r_min);
+    for (i, s) in spheres.iter().enumerate() {
+        grid.insert(i as u32, s.center, s.radius + margin);
+    }
+    let mut stamp = vec![u32::MAX; n];
+    let mut lens_volume = 0.0;
+    let mut overlap_sum = 0.0;
+    for (i, a) in spheres.iter().enumerate() {
+        grid.neighbours(a.center, a.radius + margin, i as u32, &mut stamp, |j| {
+            let j = j as usize;
+            if j <= i {
+                return;
+            }
+            let b = &spheres[j];
+            let dist = distance(a.center, b.center);
+            let small = a.radius.min(b.radius);
+            let delta = a.radius + b.radius - dist;
+            if -delta <= tolerance_rel * small {
+                d.contacts += 1;
+            }
+            if delta > 0.0 {
+                let rel = delta / small;
+                d.overlapping_pairs += 1;
+                overlap_sum += rel;
+                d.max_overlap_rel = d.max_overlap_rel.max(rel);
+                lens_volume += lens(a.radius, b.radius, dist);
+            }
+        });
+    }
+    let mut cap_volume = 0.0;
+    for s in spheres {
+        for k in 0..3 {
+            for depth in [
+                packing.box_min[k] - (s.center[k] - s.radius),
+                (s.center[k] + s.radius) - packing.box_max[k],
+            ] {
+                if depth > 0.0 {
+                    let h = depth.min(2.0 * s.radius);
+                    cap_volume += std::f64::consts::PI * h * h * (3.0 * s.radius - h) / 3.0;
+                    d.max_wall_penetration_rel = d.max_wall_penetration_rel.max(depth / s.radius);
+                }
+            }
+        }
+    }
+    if d.overlapping_pairs > 0 {
+        d.mean_overlap_rel = overlap_sum / d.overlapping_pairs as f64;
+    }
+    d.coordination = 2.0 * d.contacts as f64 / n as f64;
+    d.volume_fraction_corrected =
+        (packing.solid_volume() - lens_volume - cap_volume) / packing.box_volume();
+    d
+}
+
+fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// Volume of the lens common to two spheres of radii r1, r2 at centre distance d (0 if apart; the smaller
+/// sphere's volume if one contains the other).
+pub fn lens(r1: f64, r2: f64, d: f64) -> f64 {
+    if d >= r1 + r2 {
+        return 0.0;
+    }
+    if d <= (r1 - r2).abs() {
+        return 4.0 / 3.0 * std::f64::consts::PI * r1.min(r2).powi(3);
+    }
+    std::f64::consts::PI * (r1 + r2 - d).powi(2) * (d * d + 2.0 * d * (r1 + r2) - 3.0 * (r1 - r2).powi(2))
+        / (12.0 * d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::packing::Sphere;
+
+    fn two(d: f64, r1: f64, r2: f64) -> Packing {
+        Packing {
+            box_min: [0.0; 3],
+            box_max: [20.0; 3],
+            spheres: vec![
+                Sphere {
+                    id: 0,
+                    center: [10.0 - d / 2.0, 10.0, 10.0],
+                    radius: r1,
+                },
+                Sphere {
+                    id: 1,
+                    center: [10.0 + d / 2.0, 10.0, 10.0],
+                    radius: r2,
+                },
+            ],
+        }
+    }
+
+    #[test]
+    fn lens_of_equal_spheres_matches_the_cap_formula() {
+        // Two unit spheres at distance 1: two caps of height 1/2, each π h² (3 − h)/3.
+        let h: f64 = 0.5;
+        let cap = std::f64::consts::PI * h * h * (3.0 - h) / 3.0;
+        assert!((lens(1.0, 1.0, 1.0) - 2.0 * cap).abs() < 1e-12);
+        assert_eq!(lens(1.0, 2.0, 3.5), 0.0);
+        assert!((lens(1.0, 3.0, 0.5) - 4.0 / 3.0 * std::f64::consts::PI).abs() < 1e-12);
+    }
+
+    #[test]
+    fn overlap_contact_and_corrected_fraction_of_two_spheres() {
+        let p = two(2.9, 1.0, 2.0);
+        let d = diagnose(&p, 0.01);
+        assert!((d.max_overlap_rel - 0.1).abs() < 1e-12);
+        assert_eq!((d.overlapping_pairs, d.contacts), (1, 1));
+        assert_eq!(d.coordination, 1.0);
+        let expected = (p.solid_volume() - lens(1.0, 2.0, 2.9)) / 8000.0;
+        assert!((d.volume_fraction_corrected - expected).abs() < 1e-15);
+
+        let apart = diagnose(&two(3.005, 1.0, 2.0), 0.01);
+        assert_eq!((apart.overlapping_pairs, apart.contacts), (0, 1));
+        let far = diagnose(&two(3.02, 1.0, 2.0), 0.01);
+        assert_eq!(far.contacts, 0);
+        assert_eq!(far.max_overlap_rel, 0.0);
+    }
+
+    #[test]
+    fn wall_penetration_is_measured_per_face() {
+        let mut p = two(5.0, 1.0, 1.0);
+        p.spheres[0].center[2] = 0.5;
+        let d = diagnose(&p, 0.0);
+        assert!((d.max_wall_penetration_rel - 0.5).abs() < 1e-12);
+    }
+}

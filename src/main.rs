@@ -1,0 +1,166 @@
+//! The `spacepack` command: a thin layer over the library (argument parsing, logging, exit codes).
+//!
+//! Exit codes: 0 success; 1 a run that failed (RSA jammed, I/O); 2 bad usage or bad input (a scene, an
+//! override, a packing file).
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+use spacepack::{pack, pipeline, progress, scene};
+
+#[derive(Parser)]
+#[command(name = "spacepack", version, about = "Pack, hydrate and section cement pastes near an interface (the ITZ)")]
+struct Cli {
+    /// Only warnings and errors; no progress bars.
+    #[arg(short, long, global = true)]
+    quiet: bool,
+    /// More detail in the log (repeat for more).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    verbose: u8,
+    /// Worker threads (default: all cores). Results are the same for any number.
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Args)]
+struct SceneArgs {
+    /// Override a scene key, e.g. --set mix.particles=500 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run every stage the scene asks for (default: the built-in quickstart scene).
+    Run {
+        /// Scene file (TOML); omitted: the built-in scenes/quickstart.toml.
+        scene: Option<PathBuf>,
+        /// Output folder (default: out/<scene name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        args: SceneArgs,
+    },
+    /// Run the packing stage alone.
+    Pack {
+        scene: PathBuf,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        args: SceneArgs,
+    },
+    /// Print the size distribution: d10/d50/d90, particles, container edge, specific surface.
+    Psd {
+        scene: PathBuf,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        args: SceneArgs,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let level = match (cli.quiet, cli.verbose) {
+        (true, _) => tracing::Level::WARN,
+        (false, 0) => tracing::Level::INFO,
+        (false, 1) => tracing::Level::DEBUG,
+        _ => tracing::Level::TRACE,
+    };
+    tracing_subscriber::fmt()
+        .with_max_level(level)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .with_ansi(std::io::stderr().is_terminal())
+        .init();
+    progress::set_quiet(cli.quiet);
+    if let Some(n) = cli.threads
+        && let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n).build_global()
+    {
+        eprintln!("error: --threads {n}: {e}");
+        return ExitCode::from(2);
+    }
+    match execute(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            let code = e.downcast_ref::<spacepack::Error>().map_or(1, spacepack::Error::exit_code);
+            ExitCode::from(code)
+        }
+    }
+}
+
+fn execute(command: Command) -> anyhow::Result<()> {
+    match command {
+        Command::Run { scene, out, args } => run_stages(scene.as_deref(), out, &args, None),
+        Command::Pack { scene, out, args } => run_stages(Some(&scene), out, &args, Some(&["pack"])),
+        Command::Psd { scene, json, args } => {
+            let loaded = scene::load(Some(&scene), &args.set)?;
+            let (report, mix) = pack::psd_report(&loaded)?;
+            if json {
+                let value = serde_json::json!({
+                    "scene": loaded.scene.name,
+                    "psd": report,
+                    "container_edge_um": mix.as_ref().map(pack::MixSample::edge),
+                    "volume_fraction": mix.as_ref().map(|m| m.target_fraction),
+                });
+                println!("{}", serde_json::to_string_pretty(&value)?);
+            } else {
+                print_psd(&loaded, &report, mix.as_ref());
+            }
+            Ok(())
+        }
+    }
+}
+
+fn run_stages(
+    scene_path: Option<&Path>,
+    out: Option<PathBuf>,
+    args: &SceneArgs,
+    only: Option<&[&str]>,
+) -> anyhow::Result<()> {
+    let loaded = scene::load(scene_path, &args.set)?;
+    let out = out.unwrap_or_else(|| Path::new("out").join(&loaded.scene.name));
+    let manifest = pipeline::run(&loaded, &out, only)?;
+    tracing::info!(
+        "done: {} (seed {}); outputs in {}",
+        manifest.scene_name,
+        manifest.seed,
+        out.display()
+    );
+    Ok(())
+}
+
+fn print_psd(scene: &scene::LoadedScene, r: &spacepack::psd::PsdReport, mix: Option<&pack::MixSample>) {
+    let c = &scene.scene.cement;
+    println!(
+        "{}: {} particles, d {}–{} µm, ρ = {} g/cm³",
+        scene.scene.name, r.particles, r.d_min_um, r.d_max_um, c.density_g_cm3
+    );
+    if let Some(m) = mix {
+        println!(
+            "container: cube of edge {:.2} µm at φ = {:.4} (w/c {:.3})",
+            m.edge(),
+            m.target_fraction,
+            scene::wc_from_volume_fraction(m.target_fraction, c.density_g_cm3)
+        );
+    }
+    println!("{:>26} {:>10} {:>10}", "", "target", "sample");
+    for (name, t, s) in [
+        ("d10 (µm)", r.target.d10_um, r.sample.d10_um),
+        ("d50 (µm)", r.target.d50_um, r.sample.d50_um),
+        ("d90 (µm)", r.target.d90_um, r.sample.d90_um),
+        ("specific surface (cm²/g)", r.target.specific_surface_cm2_g, r.sample.specific_surface_cm2_g),
+    ] {
+        println!("{name:>26} {t:>10.2} {s:>10.2}");
+    }
+    println!(
+        "largest deviation of the sampled mass-passing curve: {:.4} (no {}-particle sample can do better than {:.4}, half its largest particle's mass fraction)",
+        r.max_mass_deviation, r.particles, r.deviation_bound
+    );
+}

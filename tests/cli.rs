@@ -1,0 +1,235 @@
+//! The real binary on the shipped scenes: outputs, reproducibility, exit codes and error messages.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn spacepack(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_spacepack"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("the binary runs")
+}
+
+fn scene(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenes")
+        .join(name)
+        .display()
+        .to_string()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn out_dir(dir: &tempfile::TempDir, name: &str) -> (PathBuf, String) {
+    let p = dir.path().join(name);
+    let s = p.display().to_string();
+    (p, s)
+}
+
+#[test]
+fn the_default_scene_runs_and_writes_every_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let (out, out_s) = out_dir(&dir, "qs");
+    let o = spacepack(&["-q", "run", "--out", &out_s]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in [
+        "packing.csv",
+        "packing.json",
+        "packing.vtu",
+        "psd.csv",
+        "rsa_attempts.csv",
+        "scene.toml",
+        "manifest.json",
+    ] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["status"], "ok");
+    assert_eq!(manifest["seed"], 1);
+    let csv = std::fs::read_to_string(out.join("packing.csv")).unwrap();
+    assert!(csv.starts_with("id,x,y,z,r\n"));
+    assert_eq!(csv.lines().count(), 2001);
+    // No leftover temporary files.
+    assert!(
+        std::fs::read_dir(&out)
+            .unwrap()
+            .all(|e| !e.unwrap().file_name().to_string_lossy().starts_with('.'))
+    );
+}
+
+#[test]
+fn same_seed_same_bytes_other_seed_other_bytes_any_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |name: &str, extra: &[&str], post: &[&str]| {
+        let (out, out_s) = out_dir(&dir, name);
+        let s = scene("rsa-mono.toml");
+        let mut args = vec!["-q"];
+        args.extend_from_slice(extra);
+        args.extend(["pack", &s, "--out", &out_s, "--set", "mix.particles=500"]);
+        args.extend_from_slice(post);
+        let o = spacepack(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        std::fs::read(out.join("packing.csv")).unwrap()
+    };
+    let a = run("a", &["--threads", "1"], &[]);
+    let b = run("b", &["--threads", "2"], &[]);
+    let c = run("c", &[], &["--set", "seed=4"]);
+    assert_eq!(a, b);
+    assert_ne!(a, c);
+}
+
+#[test]
+fn rsa_beyond_its_jamming_limit_fails_clearly_with_exit_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let (out, out_s) = out_dir(&dir, "jam");
+    let o = spacepack(&[
+        "-q",
+        "pack",
+        &scene("rsa-mono.toml"),
+        "--out",
+        &out_s,
+        "--set",
+        "mix.volume_fraction=0.45",
+        "--set",
+        "mix.particles=300",
+        "--set",
+        "pack.max_attempts=20000",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = stderr(&o);
+    assert!(e.contains("RSA jammed at φ = 0.") && e.contains("after 20000 attempts"), "{e}");
+    let manifest = std::fs::read_to_string(out.join("manifest.json")).unwrap();
+    assert!(manifest.contains("\"failed\"") && manifest.contains("RSA jammed"));
+    assert!(!out.join("packing.csv").exists());
+}
+
+#[test]
+fn psd_reports_the_papers_blaine_numbers_within_3_percent() {
+    for (name, blaine) in [("pca-wc030.toml", 1760.0), ("pcc-wc020.toml", 2660.0)] {
+        let o = spacepack(&["psd", &scene(name), "--json"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let s = v["psd"]["target"]["specific_surface_cm2_g"].as_f64().unwrap();
+        assert!((s / blaine - 1.0).abs() < 0.03, "{name}: {s}");
+        let sample = v["psd"]["sample"]["specific_surface_cm2_g"].as_f64().unwrap();
+        assert!((sample / blaine - 1.0).abs() < 0.03, "{name}: {sample}");
+        assert_eq!(v["psd"]["particles"], 10000);
+        assert!(v["container_edge_um"].as_f64().unwrap() > 90.0);
+    }
+    let o = spacepack(&["psd", &scene("pca-wc030.toml")]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("d50 (µm)") && text.contains("specific surface (cm²/g)"), "{text}");
+}
+
+#[test]
+fn a_written_packing_reads_back_through_method_file_unchanged() {
+    let dir = tempfile::tempdir().unwrap();
+    let (first, first_s) = out_dir(&dir, "first");
+    let o = spacepack(&["-q", "pack", &scene("rsa-mono.toml"), "--out", &first_s]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let scene_path = dir.path().join("reload.toml");
+    std::fs::write(
+        &scene_path,
+        "name = \"reload\"\nseed = 3\n[cement]\npsd = \"mono\"\nd_um = 10.0\n[pack]\nmethod = \"file\"\nfile = \"first/packing.csv\"\n",
+    )
+    .unwrap();
+    let (second, second_s) = out_dir(&dir, "second");
+    let o = spacepack(&["-q", "run", &scene_path.display().to_string(), "--out", &second_s]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::read(first.join("packing.csv")).unwrap(),
+        std::fs::read(second.join("packing.csv")).unwrap()
+    );
+}
+
+/// Runs a scene made from `text` in a temporary folder (with optional extra files) and returns
+/// (exit code, stderr).
+fn run_bad(text: &str, files: &[(&str, &str)], set: &[&str]) -> (Option<i32>, String) {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, content) in files {
+        std::fs::write(dir.path().join(name), content).unwrap();
+    }
+    let path = dir.path().join("bad.toml");
+    std::fs::write(&path, text).unwrap();
+    let (_, out_s) = out_dir(&dir, "out");
+    let p = path.display().to_string();
+    let mut args = vec!["-q", "run", &p, "--out", &out_s];
+    for s in set {
+        args.extend(["--set", s]);
+    }
+    let o = spacepack(&args);
+    (o.status.code(), stderr(&o))
+}
+
+const FILE_SCENE: &str = "name = \"f\"\n[cement]\npsd = \"mono\"\nd_um = 2.0\n[pack]\nmethod = \"file\"\nfile = \"p.csv\"\nbox_min_um = [0, 0, 0]\nbox_max_um = [10, 10, 10]\n";
+
+#[test]
+fn bad_input_names_the_file_the_key_or_line_and_exits_2() {
+    let base = std::fs::read_to_string(scene("rsa-mono.toml")).unwrap();
+    let cases: Vec<(String, Vec<(&str, &str)>, Vec<&str>, Vec<&str>)> = vec![
+        (
+            base.replace("particles = 2000", "particles = 2000\ncolour = \"red\""),
+            vec![],
+            vec![],
+            vec!["bad.toml", "unknown field `colour`", "`particles`"],
+        ),
+        (
+            base.replace("[pack]", "[pack"),
+            vec![],
+            vec![],
+            vec!["bad.toml", "line"],
+        ),
+        (
+            base.replace("d_um = 10.0", "d_um = -10.0"),
+            vec![],
+            vec![],
+            vec!["cement.d_um", "> 0"],
+        ),
+        (base.clone(), vec![], vec!["pack.method=magic"], vec!["after --set", "magic", "rsa"]),
+        (base.clone(), vec![], vec!["mix.particle=3"], vec!["unknown field `particle`"]),
+        (
+            FILE_SCENE.into(),
+            vec![("p.csv", "id,x,y,z,r\n0,5,5,5,1\n1,2,2,NaN,1\n")],
+            vec![],
+            vec!["p.csv", "line 3", "finite"],
+        ),
+        (
+            FILE_SCENE.into(),
+            vec![("p.csv", "x,y,z,r\n5,5,5,-1\n")],
+            vec![],
+            vec!["p.csv", "line 2", "radii must be > 0"],
+        ),
+        (
+            FILE_SCENE.into(),
+            vec![("p.csv", "x,y,z,r\n5,5,5,1\n9.9,5,5,1\n")],
+            vec![],
+            vec!["p.csv", "line 3", "outside the box"],
+        ),
+        (
+            FILE_SCENE.replace("box_min_um = [0, 0, 0]\nbox_max_um = [10, 10, 10]\n", ""),
+            vec![("p.csv", "x,y,z,r\n5,5,5,1\n")],
+            vec![],
+            vec!["p.csv", "no box"],
+        ),
+    ];
+    for (text, files, set, needles) in cases {
+        let (code, err) = run_bad(&text, &files, &set);
+        assert_eq!(code, Some(2), "{needles:?}: {err}");
+        for n in needles {
+            assert!(err.contains(n), "`{n}` not in: {err}");
+        }
+    }
+}
+
+#[test]
+fn bad_usage_exits_2() {
+    let o = spacepack(&["run", "--no-such-flag"]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = spacepack(&["pack", "/no/such/scene.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("/no/such/scene.toml"));
+}
