@@ -47,7 +47,10 @@ pub fn diagnose(packing: &Packing, tolerance_rel: f64) -> Diagnostics {
     if n == 0 {
         return d;
     }
-    let r_min = spheres.iter().map(|s| s.radius).fold(f64::INFINITY, f64::min);
+    let r_min = spheres
+        .iter()
+        .map(|s| s.radius)
+        .fold(f64::INFINITY, f64::min);
     let margin = 0.5 * tolerance_rel.max(0.0) * r_min;
     let mut grid = CellGrid::new(packing.box_min, packing.box_max, 2.0 * r_min);
     for (i, s) in spheres.iter().enumerate() {
@@ -115,7 +118,9 @@ pub fn lens(r1: f64, r2: f64, d: f64) -> f64 {
     if d <= (r1 - r2).abs() {
         return 4.0 / 3.0 * std::f64::consts::PI * r1.min(r2).powi(3);
     }
-    std::f64::consts::PI * (r1 + r2 - d).powi(2) * (d * d + 2.0 * d * (r1 + r2) - 3.0 * (r1 - r2).powi(2))
+    std::f64::consts::PI
+        * (r1 + r2 - d).powi(2)
+        * (d * d + 2.0 * d * (r1 + r2) - 3.0 * (r1 - r2).powi(2))
         / (12.0 * d)
 }
 

@@ -58,7 +58,10 @@ pub enum Error {
 
     /// A simulation stage failed for a physical or numerical reason.
     #[error("{stage}: {message}")]
-    Run { stage: &'static str, message: String },
+    Run {
+        stage: &'static str,
+        message: String,
+    },
 
     /// Reading or writing a file failed.
     #[error("{}: {source}", path.display())]

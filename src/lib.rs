@@ -16,6 +16,7 @@ pub mod io;
 pub mod pack;
 pub mod packing;
 pub mod pipeline;
+pub mod plot;
 pub mod progress;
 pub mod psd;
 pub mod rsa;

@@ -11,7 +11,11 @@ use clap::{Args, Parser, Subcommand};
 use spacepack::{pack, pipeline, progress, scene};
 
 #[derive(Parser)]
-#[command(name = "spacepack", version, about = "Pack, hydrate and section cement pastes near an interface (the ITZ)")]
+#[command(
+    name = "spacepack",
+    version,
+    about = "Pack, hydrate and section cement pastes near an interface (the ITZ)"
+)]
 struct Cli {
     /// Only warnings and errors; no progress bars.
     #[arg(short, long, global = true)]
@@ -80,7 +84,9 @@ fn main() -> ExitCode {
         .init();
     progress::set_quiet(cli.quiet);
     if let Some(n) = cli.threads
-        && let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n).build_global()
+        && let Err(e) = rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
     {
         eprintln!("error: --threads {n}: {e}");
         return ExitCode::from(2);
@@ -89,7 +95,9 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            let code = e.downcast_ref::<spacepack::Error>().map_or(1, spacepack::Error::exit_code);
+            let code = e
+                .downcast_ref::<spacepack::Error>()
+                .map_or(1, spacepack::Error::exit_code);
             ExitCode::from(code)
         }
     }
@@ -136,7 +144,11 @@ fn run_stages(
     Ok(())
 }
 
-fn print_psd(scene: &scene::LoadedScene, r: &spacepack::psd::PsdReport, mix: Option<&pack::MixSample>) {
+fn print_psd(
+    scene: &scene::LoadedScene,
+    r: &spacepack::psd::PsdReport,
+    mix: Option<&pack::MixSample>,
+) {
     let c = &scene.scene.cement;
     println!(
         "{}: {} particles, d {}–{} µm, ρ = {} g/cm³",
@@ -155,7 +167,11 @@ fn print_psd(scene: &scene::LoadedScene, r: &spacepack::psd::PsdReport, mix: Opt
         ("d10 (µm)", r.target.d10_um, r.sample.d10_um),
         ("d50 (µm)", r.target.d50_um, r.sample.d50_um),
         ("d90 (µm)", r.target.d90_um, r.sample.d90_um),
-        ("specific surface (cm²/g)", r.target.specific_surface_cm2_g, r.sample.specific_surface_cm2_g),
+        (
+            "specific surface (cm²/g)",
+            r.target.specific_surface_cm2_g,
+            r.sample.specific_surface_cm2_g,
+        ),
     ] {
         println!("{name:>26} {t:>10.2} {s:>10.2}");
     }

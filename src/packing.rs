@@ -161,7 +161,10 @@ pub fn write_vtu(path: &Path, packing: &Packing) -> Result<()> {
             writeln!(w, "{i}")?;
         }
         writeln!(w, "</DataArray>")?;
-        writeln!(w, r#"<DataArray type="Int64" Name="offsets" format="ascii">"#)?;
+        writeln!(
+            w,
+            r#"<DataArray type="Int64" Name="offsets" format="ascii">"#
+        )?;
         for i in 1..=n {
             writeln!(w, "{i}")?;
         }
@@ -234,7 +237,9 @@ fn check_box(file: &Path, box_min: [f64; 3], box_max: [f64; 3]) -> Result<()> {
 
 fn read_spheres(path: &Path, box_min: [f64; 3], box_max: [f64; 3]) -> Result<Vec<Sphere>> {
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(file);
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(file);
     let headers = reader
         .headers()
         .map_err(|e| Error::InputFile {
@@ -311,7 +316,11 @@ fn read_spheres(path: &Path, box_min: [f64; 3], box_max: [f64; 3]) -> Result<Vec
             }
             None => spheres.len() as u64,
         };
-        spheres.push(Sphere { id, center, radius: r });
+        spheres.push(Sphere {
+            id,
+            center,
+            radius: r,
+        });
     }
     if spheres.is_empty() {
         return Err(Error::InputFile {
@@ -404,7 +413,10 @@ mod tests {
         let neg = error_of("x,y,z,r\n5,5,5,-1\n");
         assert!(neg.contains("line 2") && neg.contains("> 0"), "{neg}");
         let out = error_of("x,y,z,r\n5,5,5,1\n9.5,5,5,1\n");
-        assert!(out.contains("line 3") && out.contains("outside the box"), "{out}");
+        assert!(
+            out.contains("line 3") && out.contains("outside the box"),
+            "{out}"
+        );
         let text = error_of("x,y,z,r\n5,five,5,1\n");
         assert!(text.contains("`five` is not a number"), "{text}");
         let cols = error_of("x,y,r\n5,5,1\n");
@@ -429,7 +441,10 @@ mod tests {
         assert!(text.contains(r#"NumberOfPoints="2" NumberOfCells="2""#));
         assert!(text.contains(r#"Name="radius""#));
         assert!(text.contains("3.141592653589793\n"));
-        let types = text.split(r#"Name="types" format="ascii">"#).nth(1).unwrap();
+        let types = text
+            .split(r#"Name="types" format="ascii">"#)
+            .nth(1)
+            .unwrap();
         assert!(types.trim_start().starts_with("1\n1\n</DataArray>"));
     }
 }

@@ -77,7 +77,12 @@ impl Psd {
             }
             Psd::Mono { d } => f64::from(x >= *d),
             Psd::Sieve { d, passing } => interpolate(d, passing, x),
-            Psd::Fractions { d, mass } => d.iter().zip(mass).filter(|(di, _)| **di <= x).map(|(_, m)| m).sum(),
+            Psd::Fractions { d, mass } => d
+                .iter()
+                .zip(mass)
+                .filter(|(di, _)| **di <= x)
+                .map(|(_, m)| m)
+                .sum(),
         }
     }
 
@@ -86,7 +91,12 @@ impl Psd {
     pub fn mass_passing_below(&self, x: f64) -> f64 {
         match self {
             Psd::Mono { d } => f64::from(x > *d),
-            Psd::Fractions { d, mass } => d.iter().zip(mass).filter(|(di, _)| **di < x).map(|(_, m)| m).sum(),
+            Psd::Fractions { d, mass } => d
+                .iter()
+                .zip(mass)
+                .filter(|(di, _)| **di < x)
+                .map(|(_, m)| m)
+                .sum(),
             _ => self.mass_passing(x),
         }
     }
@@ -181,7 +191,8 @@ impl Psd {
             let mut above = 0.0;
             let mut upper = d_max;
             for k in (0..d.len()).rev() {
-                let residual = |x: f64| 1.0 - self.mass_passing(x) - (above + 0.5 * x.powi(3)) / total;
+                let residual =
+                    |x: f64| 1.0 - self.mass_passing(x) - (above + 0.5 * x.powi(3)) / total;
                 let (mut lo, mut hi) = (d_min, upper);
                 if residual(hi) >= 0.0 {
                     lo = hi;
@@ -343,7 +354,11 @@ pub fn report(psd: &Psd, diameters: &[f64], density_g_cm3: f64) -> PsdReport {
             .max((passing(x, false) - psd.mass_passing(x)).abs())
             .max((passing(x, true) - psd.mass_passing_below(x)).abs());
     }
-    let sample_quantile = |p: f64| d[cumulative.partition_point(|&c| c < p - 1e-12).min(d.len() - 1)];
+    let sample_quantile = |p: f64| {
+        d[cumulative
+            .partition_point(|&c| c < p - 1e-12)
+            .min(d.len() - 1)]
+    };
     let sieves = sieve_sizes(psd);
     let rows = sieves
         .iter()
@@ -380,7 +395,9 @@ pub fn report(psd: &Psd, diameters: &[f64], density_g_cm3: f64) -> PsdReport {
 fn sieve_sizes(psd: &Psd) -> Vec<f64> {
     let (lo, hi) = psd.range();
     let mut sizes: Vec<f64> = if hi > lo {
-        (0..=40).map(|i| lo * (hi / lo).powf(i as f64 / 40.0)).collect()
+        (0..=40)
+            .map(|i| lo * (hi / lo).powf(i as f64 / 40.0))
+            .collect()
     } else {
         vec![lo]
     };
@@ -454,7 +471,10 @@ mod tests {
         for x in [2.5, 4.0, 8.0, 20.0] {
             let exact = number_upto(x) / all;
             let sampled = sample.partition_point(|&d| d <= x) as f64 / sample.len() as f64;
-            assert!((exact - sampled).abs() < 1e-3, "at {x}: {exact} vs {sampled}");
+            assert!(
+                (exact - sampled).abs() < 1e-3,
+                "at {x}: {exact} vs {sampled}"
+            );
         }
     }
 
@@ -471,7 +491,11 @@ mod tests {
         // the 0.02 goal needs a few more particles.
         assert!(r.deviation_bound < 0.023, "{}", r.deviation_bound);
         let bigger = report(&psd, &psd.sample(14_000), 3.1);
-        assert!(bigger.max_mass_deviation <= 0.02, "{}", bigger.max_mass_deviation);
+        assert!(
+            bigger.max_mass_deviation <= 0.02,
+            "{}",
+            bigger.max_mass_deviation
+        );
         // The sample's surface is within 1 % of the curve's.
         let rel = r.sample.specific_surface_cm2_g / r.target.specific_surface_cm2_g - 1.0;
         assert!(rel.abs() < 0.01, "{rel}");

@@ -134,7 +134,10 @@ mod tests {
     use crate::contacts::diagnose;
 
     fn cube_for(diameters: &[f64], phi: f64) -> [f64; 3] {
-        let v: f64 = diameters.iter().map(|d| std::f64::consts::PI / 6.0 * d.powi(3)).sum();
+        let v: f64 = diameters
+            .iter()
+            .map(|d| std::f64::consts::PI / 6.0 * d.powi(3))
+            .sum();
         [(v / phi).cbrt(); 3]
     }
 
@@ -142,7 +145,15 @@ mod tests {
     fn mono_size_reaches_030_without_overlap_inside_the_box() {
         let d = vec![2.0; 2000];
         let top = cube_for(&d, 0.30);
-        let r = pack(&d, [0.0; 3], top, 5, DEFAULT_MAX_ATTEMPTS, &Progress::hidden()).unwrap();
+        let r = pack(
+            &d,
+            [0.0; 3],
+            top,
+            5,
+            DEFAULT_MAX_ATTEMPTS,
+            &Progress::hidden(),
+        )
+        .unwrap();
         let diag = diagnose(&r.packing, 0.0);
         assert_eq!(r.packing.spheres.len(), 2000);
         assert!((r.packing.volume_fraction() - 0.30).abs() < 1e-9);
@@ -162,7 +173,14 @@ mod tests {
         let text = e.to_string();
         assert_eq!(e.exit_code(), 1);
         assert!(text.starts_with("RSA jammed at φ = 0."), "{text}");
-        let Error::RsaJammed { reached_fraction, placed, .. } = e else { panic!("{text}") };
+        let Error::RsaJammed {
+            reached_fraction,
+            placed,
+            ..
+        } = e
+        else {
+            panic!("{text}")
+        };
         assert!(reached_fraction < 0.384 && placed < 400);
         assert!(text.contains("after 20000 attempts"), "{text}");
     }

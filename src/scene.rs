@@ -490,10 +490,9 @@ fn psd_from(c: &Cement, l: &LoadedScene) -> Result<Psd> {
             for (i, &di) in d.iter().enumerate() {
                 positive(l, &format!("cement.d_um[{i}]"), di)?;
                 if i > 0 && di <= d[i - 1] {
-                    return Err(l.value_error(
-                        &key("d_um"),
-                        "diameters must be strictly increasing",
-                    ));
+                    return Err(
+                        l.value_error(&key("d_um"), "diameters must be strictly increasing")
+                    );
                 }
             }
             if m.iter().any(|&w| !(w.is_finite() && w >= 0.0)) {
@@ -519,7 +518,9 @@ fn psd_from(c: &Cement, l: &LoadedScene) -> Result<Psd> {
 /// fraction, non-decreasing in [0, 1], last > first). Renormalised to the table's range.
 pub fn read_sieve(path: &Path) -> Result<Psd> {
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(file);
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(file);
     let headers = reader
         .headers()
         .map_err(|e| Error::InputFile {
@@ -621,15 +622,23 @@ method = "rsa"
     fn wc_to_phi_follows_the_seed_paper() {
         // w/c 0.3 with ρc 3.1: φ = 1/(1 + 0.93) = 0.518.
         assert!((volume_fraction_from_wc(0.3, 3.1) - 0.518_134_715).abs() < 1e-9);
-        assert!((wc_from_volume_fraction(volume_fraction_from_wc(0.2, 3.1), 3.1) - 0.2).abs() < 1e-12);
+        assert!(
+            (wc_from_volume_fraction(volume_fraction_from_wc(0.2, 3.1), 3.1) - 0.2).abs() < 1e-12
+        );
     }
 
     #[test]
     fn unknown_keys_name_the_key_and_the_allowed_ones() {
-        let e = load_text(&MONO.replace("particles = 10", "particles = 10\nparticle = 3"), &[])
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("unknown field `particle`") && e.contains("`particles`"), "{e}");
+        let e = load_text(
+            &MONO.replace("particles = 10", "particles = 10\nparticle = 3"),
+            &[],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("unknown field `particle`") && e.contains("`particles`"),
+            "{e}"
+        );
         assert!(e.contains("s.toml"), "{e}");
     }
 
@@ -650,13 +659,25 @@ method = "rsa"
         let cases = [
             (MONO.replace("d_um = 10", "d_um = -1"), "cement.d_um"),
             (
-                MONO.replace("volume_fraction = 0.2", "volume_fraction = 0.2\nwater_cement = 0.3"),
+                MONO.replace(
+                    "volume_fraction = 0.2",
+                    "volume_fraction = 0.2\nwater_cement = 0.3",
+                ),
                 "exactly one",
             ),
             (MONO.replace("d_um = 10", "d_um = 10\nn = 1.3"), "cement.n"),
-            (MONO.replace("volume_fraction = 0.2", "volume_fraction = 1.2"), "(0, 1)"),
-            (MONO.replace("particles = 10", "particles = 0"), "mix.particles"),
-            (MONO.replace("method = \"rsa\"", "method = \"file\""), "remove [mix]"),
+            (
+                MONO.replace("volume_fraction = 0.2", "volume_fraction = 1.2"),
+                "(0, 1)",
+            ),
+            (
+                MONO.replace("particles = 10", "particles = 0"),
+                "mix.particles",
+            ),
+            (
+                MONO.replace("method = \"rsa\"", "method = \"file\""),
+                "remove [mix]",
+            ),
         ];
         for (text, needle) in cases {
             let e = load_text(&text, &[]).unwrap_err();
@@ -686,6 +707,11 @@ method = "rsa"
         let Psd::Sieve { passing, .. } = read_sieve(&path).unwrap() else {
             panic!()
         };
-        assert!(passing.iter().zip([0.0, 0.5, 1.0]).all(|(a, b)| (a - b).abs() < 1e-12));
+        assert!(
+            passing
+                .iter()
+                .zip([0.0, 0.5, 1.0])
+                .all(|(a, b)| (a - b).abs() < 1e-12)
+        );
     }
 }

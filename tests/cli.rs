@@ -55,9 +55,11 @@ fn the_default_scene_runs_and_writes_every_output() {
     assert_eq!(csv.lines().count(), 2001);
     // No leftover temporary files.
     assert!(
-        std::fs::read_dir(&out)
+        std::fs::read_dir(&out).unwrap().all(|e| !e
             .unwrap()
-            .all(|e| !e.unwrap().file_name().to_string_lossy().starts_with('.'))
+            .file_name()
+            .to_string_lossy()
+            .starts_with('.'))
     );
 }
 
@@ -101,7 +103,10 @@ fn rsa_beyond_its_jamming_limit_fails_clearly_with_exit_1() {
     ]);
     assert_eq!(o.status.code(), Some(1));
     let e = stderr(&o);
-    assert!(e.contains("RSA jammed at φ = 0.") && e.contains("after 20000 attempts"), "{e}");
+    assert!(
+        e.contains("RSA jammed at φ = 0.") && e.contains("after 20000 attempts"),
+        "{e}"
+    );
     let manifest = std::fs::read_to_string(out.join("manifest.json")).unwrap();
     assert!(manifest.contains("\"failed\"") && manifest.contains("RSA jammed"));
     assert!(!out.join("packing.csv").exists());
@@ -113,16 +118,23 @@ fn psd_reports_the_papers_blaine_numbers_within_3_percent() {
         let o = spacepack(&["psd", &scene(name), "--json"]);
         assert!(o.status.success(), "{}", stderr(&o));
         let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-        let s = v["psd"]["target"]["specific_surface_cm2_g"].as_f64().unwrap();
+        let s = v["psd"]["target"]["specific_surface_cm2_g"]
+            .as_f64()
+            .unwrap();
         assert!((s / blaine - 1.0).abs() < 0.03, "{name}: {s}");
-        let sample = v["psd"]["sample"]["specific_surface_cm2_g"].as_f64().unwrap();
+        let sample = v["psd"]["sample"]["specific_surface_cm2_g"]
+            .as_f64()
+            .unwrap();
         assert!((sample / blaine - 1.0).abs() < 0.03, "{name}: {sample}");
         assert_eq!(v["psd"]["particles"], 10000);
         assert!(v["container_edge_um"].as_f64().unwrap() > 90.0);
     }
     let o = spacepack(&["psd", &scene("pca-wc030.toml")]);
     let text = String::from_utf8_lossy(&o.stdout);
-    assert!(text.contains("d50 (µm)") && text.contains("specific surface (cm²/g)"), "{text}");
+    assert!(
+        text.contains("d50 (µm)") && text.contains("specific surface (cm²/g)"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -138,7 +150,13 @@ fn a_written_packing_reads_back_through_method_file_unchanged() {
     )
     .unwrap();
     let (second, second_s) = out_dir(&dir, "second");
-    let o = spacepack(&["-q", "run", &scene_path.display().to_string(), "--out", &second_s]);
+    let o = spacepack(&[
+        "-q",
+        "run",
+        &scene_path.display().to_string(),
+        "--out",
+        &second_s,
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(
         std::fs::read(first.join("packing.csv")).unwrap(),
@@ -189,8 +207,18 @@ fn bad_input_names_the_file_the_key_or_line_and_exits_2() {
             vec![],
             vec!["cement.d_um", "> 0"],
         ),
-        (base.clone(), vec![], vec!["pack.method=magic"], vec!["after --set", "magic", "rsa"]),
-        (base.clone(), vec![], vec!["mix.particle=3"], vec!["unknown field `particle`"]),
+        (
+            base.clone(),
+            vec![],
+            vec!["pack.method=magic"],
+            vec!["after --set", "magic", "rsa"],
+        ),
+        (
+            base.clone(),
+            vec![],
+            vec!["mix.particle=3"],
+            vec!["unknown field `particle`"],
+        ),
         (
             FILE_SCENE.into(),
             vec![("p.csv", "id,x,y,z,r\n0,5,5,5,1\n1,2,2,NaN,1\n")],

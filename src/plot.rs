@@ -1,0 +1,223 @@
+//! Line charts (PNG and SVG) and PNG images, with no system fonts or libraries.
+//!
+//! plotters draws with the DejaVu Sans font embedded by the `dejavu` crate (registered once as
+//! "sans-serif"), into an RGB buffer that `image` encodes as PNG, or into an SVG string. Files are written
+//! atomically (see [`crate::io`]). Charts are 1200×800 px: legible when printed at a column's width.
+
+use std::path::Path;
+use std::sync::Once;
+
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+
+use crate::error::{Error, Result};
+use crate::io::{write_atomic, write_string_atomic};
+
+/// Chart size in pixels.
+pub const CHART_SIZE: (u32, u32) = (1200, 800);
+
+/// One curve: points (x, y) and optionally a spread band (x, low, high) drawn shaded behind it.
+#[derive(Debug, Clone, Default)]
+pub struct Series {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+    pub band: Vec<(f64, f64, f64)>,
+}
+
+/// A line chart.
+#[derive(Debug, Clone, Default)]
+pub struct Chart {
+    pub title: String,
+    /// Axis labels, with units, e.g. "distance to the interface (µm)".
+    pub x_label: String,
+    pub y_label: String,
+    pub series: Vec<Series>,
+    /// A dashed horizontal reference line (e.g. 1 for profiles normalised by bulk).
+    pub reference_y: Option<f64>,
+    /// Fixed y range; None fits the data.
+    pub y_range: Option<(f64, f64)>,
+}
+
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular())
+            .unwrap_or_else(|_| panic!("the embedded DejaVu Sans font is valid"));
+    });
+}
+
+/// Writes the chart as PNG to `png` and, when given, as SVG to `svg`.
+pub fn line_chart(chart: &Chart, png: &Path, svg: Option<&Path>) -> Result<()> {
+    register_font();
+    let (w, h) = CHART_SIZE;
+    let mut buffer = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
+        draw(chart, root).map_err(|e| plot_error(png, e))?;
+    }
+    write_png_rgb(png, w, h, &buffer)?;
+    if let Some(svg) = svg {
+        let mut text = String::new();
+        {
+            let root = SVGBackend::with_string(&mut text, (w, h)).into_drawing_area();
+            draw(chart, root).map_err(|e| plot_error(svg, e))?;
+        }
+        write_string_atomic(svg, &text)?;
+    }
+    Ok(())
+}
+
+fn plot_error(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::Run {
+        stage: "plot",
+        message: format!("{}: {e}", path.display()),
+    }
+}
+
+/// Encodes an RGB buffer (row-major, 3 bytes a pixel) as a PNG file.
+pub fn write_png_rgb(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
+    write_atomic(path, |w| {
+        image::write_buffer_with_format(
+            w,
+            rgb,
+            width,
+            height,
+            image::ExtendedColorType::Rgb8,
+            image::ImageFormat::Png,
+        )
+        .map_err(std::io::Error::other)
+    })
+}
+
+/// Distinguishable colours (Okabe–Ito, safe for colour-blind readers), cycled.
+pub fn palette(i: usize) -> RGBColor {
+    const COLOURS: [RGBColor; 7] = [
+        RGBColor(0, 114, 178),
+        RGBColor(213, 94, 0),
+        RGBColor(0, 158, 115),
+        RGBColor(204, 121, 167),
+        RGBColor(230, 159, 0),
+        RGBColor(86, 180, 233),
+        RGBColor(0, 0, 0),
+    ];
+    COLOURS[i % COLOURS.len()]
+}
+
+fn draw<DB: DrawingBackend>(
+    chart: &Chart,
+    root: DrawingArea<DB, plotters::coord::Shift>,
+) -> std::result::Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    root.fill(&WHITE)?;
+    let finite = |v: &f64| v.is_finite();
+    let xs = chart
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p.0))
+        .filter(finite);
+    let (x0, x1) = min_max(xs).unwrap_or((0.0, 1.0));
+    let (y0, y1) = chart.y_range.unwrap_or_else(|| {
+        let ys = chart
+            .series
+            .iter()
+            .flat_map(|s| {
+                s.points
+                    .iter()
+                    .map(|p| p.1)
+                    .chain(s.band.iter().flat_map(|b| [b.1, b.2]))
+            })
+            .chain(chart.reference_y)
+            .filter(finite);
+        let (lo, hi) = min_max(ys).unwrap_or((0.0, 1.0));
+        let pad = 0.05 * (hi - lo).max(1e-12);
+        (lo - pad, hi + pad)
+    });
+    let mut ctx = ChartBuilder::on(&root)
+        .caption(&chart.title, ("sans-serif", 36))
+        .margin(24)
+        .x_label_area_size(70)
+        .y_label_area_size(100)
+        .build_cartesian_2d(x0..x1.max(x0 + 1e-12), y0..y1.max(y0 + 1e-12))?;
+    ctx.configure_mesh()
+        .x_desc(&chart.x_label)
+        .y_desc(&chart.y_label)
+        .label_style(("sans-serif", 24))
+        .axis_desc_style(("sans-serif", 28))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()?;
+    if let Some(r) = chart.reference_y {
+        ctx.draw_series(DashedLineSeries::new(
+            [(x0, r), (x1, r)],
+            10,
+            6,
+            BLACK.mix(0.6).stroke_width(2),
+        ))?;
+    }
+    for (i, s) in chart.series.iter().enumerate() {
+        let colour = palette(i);
+        if !s.band.is_empty() {
+            let upper = s.band.iter().map(|b| (b.0, b.2));
+            let lower = s.band.iter().rev().map(|b| (b.0, b.1));
+            let outline: Vec<(f64, f64)> = upper
+                .chain(lower)
+                .filter(|p| p.0.is_finite() && p.1.is_finite())
+                .collect();
+            ctx.draw_series(std::iter::once(Polygon::new(outline, colour.mix(0.2))))?;
+        }
+        let points: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .copied()
+            .filter(|p| p.0.is_finite() && p.1.is_finite())
+            .collect();
+        ctx.draw_series(LineSeries::new(points, colour.stroke_width(3)))?
+            .label(&s.label)
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 30, y)], colour.stroke_width(3)));
+    }
+    if chart.series.iter().any(|s| !s.label.is_empty()) {
+        ctx.configure_series_labels()
+            .label_font(("sans-serif", 24))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.4))
+            .draw()?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+fn min_max(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+    values.fold(None, |acc, v| match acc {
+        None => Some((v, v)),
+        Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_chart_is_written_as_png_and_svg_with_its_labels() {
+        let dir = tempfile::tempdir().unwrap();
+        let chart = Chart {
+            title: "test".into(),
+            x_label: "distance (µm)".into(),
+            y_label: "φ".into(),
+            series: vec![Series {
+                label: "a".into(),
+                points: vec![(0.0, 0.0), (1.0, 1.0), (2.0, f64::NAN)],
+                band: vec![(0.0, -0.1, 0.1), (1.0, 0.9, 1.1)],
+            }],
+            reference_y: Some(1.0),
+            y_range: None,
+        };
+        let png = dir.path().join("c.png");
+        let svg = dir.path().join("c.svg");
+        line_chart(&chart, &png, Some(&svg)).unwrap();
+        let img = image::open(&png).unwrap();
+        assert_eq!((img.width(), img.height()), CHART_SIZE);
+        // Something besides the white background was drawn.
+        assert!(img.to_rgb8().pixels().any(|p| p.0 != [255, 255, 255]));
+        let text = std::fs::read_to_string(&svg).unwrap();
+        assert!(text.contains("distance (µm)"));
+    }
+}
