@@ -364,6 +364,29 @@ mod tests {
         assert_eq!(back, p);
     }
 
+    proptest::proptest! {
+        #[test]
+        fn any_finite_packing_round_trips_bit_for_bit(
+            rows in proptest::collection::vec(
+                (0u64..1_000_000, 1.0f64..99.0, 1.0f64..99.0, 1.0f64..99.0, 1e-6f64..1.0),
+                1..40,
+            )
+        ) {
+            let dir = tempfile::tempdir().unwrap();
+            let csv = dir.path().join("p.csv");
+            let p = Packing {
+                box_min: [0.0; 3],
+                box_max: [100.0; 3],
+                spheres: rows
+                    .iter()
+                    .map(|&(id, x, y, z, r)| Sphere { id, center: [x, y, z], radius: r })
+                    .collect(),
+            };
+            write_csv(&csv, &p).unwrap();
+            proptest::prop_assert_eq!(read_packing(&csv, Some((p.box_min, p.box_max))).unwrap(), p);
+        }
+    }
+
     #[test]
     fn the_box_is_taken_from_the_json_beside_the_csv() {
         let dir = tempfile::tempdir().unwrap();

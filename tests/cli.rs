@@ -183,12 +183,20 @@ fn run_bad(text: &str, files: &[(&str, &str)], set: &[&str]) -> (Option<i32>, St
     (o.status.code(), stderr(&o))
 }
 
+/// A scene text, extra files beside it, `--set` overrides, and the words the error must contain.
+type BadCase = (
+    String,
+    Vec<(&'static str, &'static str)>,
+    Vec<&'static str>,
+    Vec<&'static str>,
+);
+
 const FILE_SCENE: &str = "name = \"f\"\n[cement]\npsd = \"mono\"\nd_um = 2.0\n[pack]\nmethod = \"file\"\nfile = \"p.csv\"\nbox_min_um = [0, 0, 0]\nbox_max_um = [10, 10, 10]\n";
 
 #[test]
 fn bad_input_names_the_file_the_key_or_line_and_exits_2() {
     let base = std::fs::read_to_string(scene("rsa-mono.toml")).unwrap();
-    let cases: Vec<(String, Vec<(&str, &str)>, Vec<&str>, Vec<&str>)> = vec![
+    let cases: Vec<BadCase> = vec![
         (
             base.replace("particles = 2000", "particles = 2000\ncolour = \"red\""),
             vec![],
