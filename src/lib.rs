@@ -7,8 +7,10 @@
 //! Layers, bottom up: [`error`] and [`io`] (typed errors, crash-safe files); [`psd`] (size
 //! distributions); [`packing`] (sphere packings and their files), [`grid`] and [`contacts`] (neighbour
 //! search, overlap diagnostics); [`rsa`] (static random sequential addition); [`scene`] (scene files);
-//! [`pack`] and [`pipeline`] (the stages of a run and the manifest); [`progress`].
+//! [`pack`] and [`pipeline`] (the stages of a run and the manifest); [`study`], [`collect`] and
+//! [`slurm`] (batch studies); [`plot`] and [`progress`].
 
+pub mod collect;
 pub mod contacts;
 pub mod error;
 pub mod grid;
@@ -21,5 +23,7 @@ pub mod progress;
 pub mod psd;
 pub mod rsa;
 pub mod scene;
+pub mod slurm;
+pub mod study;
 
 pub use error::{Error, Result};

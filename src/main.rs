@@ -57,6 +57,9 @@ enum Command {
         #[command(flatten)]
         args: SceneArgs,
     },
+    /// Batch studies: a base scene swept over keys, with replicates.
+    #[command(subcommand)]
+    Sweep(SweepCommand),
     /// Print the size distribution: d10/d50/d90, particles, container edge, specific surface.
     Psd {
         scene: PathBuf,
@@ -65,6 +68,64 @@ enum Command {
         json: bool,
         #[command(flatten)]
         args: SceneArgs,
+    },
+}
+
+#[derive(Args)]
+struct StudyArgs {
+    /// Study file (TOML).
+    study: PathBuf,
+    /// Output folder (default: beside the study file, <study dir>/<study name>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+#[derive(Subcommand)]
+enum SweepCommand {
+    /// Write tasks.csv: task index, case, replicate, seed and the swept values.
+    Plan {
+        #[command(flatten)]
+        study: StudyArgs,
+    },
+    /// Run every unfinished task (--all) or one task (--task I, what a Slurm array element runs).
+    Run {
+        #[command(flatten)]
+        study: StudyArgs,
+        #[arg(long, conflicts_with = "task", required_unless_present = "task")]
+        all: bool,
+        #[arg(long)]
+        task: Option<usize>,
+        /// Tasks run side by side (default: all cores); each task is single-threaded.
+        #[arg(short = 'j', long)]
+        jobs: Option<usize>,
+    },
+    /// Print a bash script that submits the study as a Slurm job array plus a dependent collect job.
+    Slurm {
+        #[command(flatten)]
+        study: StudyArgs,
+        #[arg(long)]
+        partition: Option<String>,
+        /// Wall time per task, e.g. 01:00:00.
+        #[arg(long)]
+        time: Option<String>,
+        #[arg(long)]
+        account: Option<String>,
+        /// Memory per task, e.g. 2G.
+        #[arg(long)]
+        mem: Option<String>,
+        /// At most K array elements at once (--array=0-(N-1)%K).
+        #[arg(long, value_name = "K")]
+        max_parallel: Option<usize>,
+        #[arg(long, default_value_t = 1)]
+        cpus_per_task: usize,
+        /// Let both sbatch calls wait for their jobs to end.
+        #[arg(long)]
+        wait: bool,
+    },
+    /// Aggregate finished tasks: replicate mean, standard deviation and count; the paper's figures.
+    Collect {
+        #[command(flatten)]
+        study: StudyArgs,
     },
 }
 
@@ -107,6 +168,7 @@ fn execute(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Run { scene, out, args } => run_stages(scene.as_deref(), out, &args, None),
         Command::Pack { scene, out, args } => run_stages(Some(&scene), out, &args, Some(&["pack"])),
+        Command::Sweep(cmd) => sweep(cmd),
         Command::Psd { scene, json, args } => {
             let loaded = scene::load(Some(&scene), &args.set)?;
             let (report, mix) = pack::psd_report(&loaded)?;
@@ -124,6 +186,88 @@ fn execute(command: Command) -> anyhow::Result<()> {
             Ok(())
         }
     }
+}
+
+fn sweep(cmd: SweepCommand) -> anyhow::Result<()> {
+    use spacepack::study::Study;
+    let load = |a: &StudyArgs| Study::load(&a.study, a.out.as_deref());
+    match cmd {
+        SweepCommand::Plan { study } => {
+            let s = load(&study)?;
+            let path = s.plan()?;
+            println!(
+                "{}: {} cases × {} replicates = {} tasks; {}",
+                s.name,
+                s.cases(),
+                s.replicates,
+                s.tasks().len(),
+                path.display()
+            );
+        }
+        SweepCommand::Run {
+            study, task, jobs, ..
+        } => {
+            let s = load(&study)?;
+            match task {
+                Some(i) => {
+                    if !s.run_one(i)? {
+                        tracing::info!("task {i} was already done");
+                    }
+                }
+                None => {
+                    let jobs = jobs.unwrap_or_else(rayon::current_num_threads);
+                    let (ran, skipped) = s.run_all(jobs)?;
+                    tracing::info!(
+                        "{ran} tasks run, {skipped} already done; outputs in {}",
+                        s.out.display()
+                    );
+                }
+            }
+        }
+        SweepCommand::Slurm {
+            study,
+            partition,
+            time,
+            account,
+            mem,
+            max_parallel,
+            cpus_per_task,
+            wait,
+        } => {
+            let s = load(&study)?;
+            let options = spacepack::slurm::SlurmOptions {
+                partition,
+                time,
+                account,
+                mem,
+                max_parallel,
+                cpus_per_task,
+                wait,
+            };
+            let binary = std::env::current_exe()?;
+            print!("{}", spacepack::slurm::script(&s, &binary, &options));
+        }
+        SweepCommand::Collect { study } => {
+            let s = load(&study)?;
+            let c = spacepack::collect::collect(&s)?;
+            if !c.missing.is_empty() {
+                tracing::warn!(
+                    "{} tasks have not finished and are left out: {:?}",
+                    c.missing.len(),
+                    c.missing
+                );
+            }
+            for t in &c.tables {
+                println!("{}", t.display());
+            }
+            println!(
+                "{} plots in {}",
+                c.plots.len(),
+                s.out.join("collect").join("plots").display()
+            );
+        }
+    }
+    Ok(())
 }
 
 fn run_stages(

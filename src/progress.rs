@@ -14,9 +14,9 @@ static QUIET: AtomicBool = AtomicBool::new(false);
 /// How often a log line is written when stderr is not a terminal.
 const LOG_EVERY: Duration = Duration::from_secs(10);
 
-/// Hides all progress output from now on.
-pub fn set_quiet(quiet: bool) {
-    QUIET.store(quiet, Ordering::Relaxed);
+/// Hides (or shows) progress output created from now on; returns the previous setting.
+pub fn set_quiet(quiet: bool) -> bool {
+    QUIET.swap(quiet, Ordering::Relaxed)
 }
 
 /// Progress over a known number of steps.

@@ -21,6 +21,23 @@ use crate::psd::Psd;
 /// The built-in default scene, `scenes/quickstart.toml`.
 pub const QUICKSTART: &str = include_str!("../scenes/quickstart.toml");
 
+/// Names of the built-in cement presets.
+pub const CEMENT_PRESETS: [&str; 2] = ["PCA", "PCC"];
+
+/// The seed paper's two model cements (section 3.1) as `[cement]` tables: Rosin–Rammler truncated to
+/// 1.9–50 µm, ρc = 3.1 g/cm³; PCA n = 1.3, b = 0.0175 (Blaine 1760 cm²/g), PCC n = 1.4, b = 0.033 (2660 cm²/g).
+pub fn cement_preset(name: &str) -> Option<toml::Table> {
+    let (n, b) = match name {
+        "PCA" => (1.3, 0.0175),
+        "PCC" => (1.4, 0.033),
+        _ => return None,
+    };
+    let text = format!(
+        "psd = \"rosin-rammler\"\nn = {n}\nb = {b}\nd_min_um = 1.9\nd_max_um = 50.0\ndensity_g_cm3 = 3.1\n"
+    );
+    Some(toml::from_str(&text).expect("a fixed preset parses"))
+}
+
 /// Density of water, g/cm³.
 pub const WATER_DENSITY_G_CM3: f64 = 1.0;
 

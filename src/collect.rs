@@ -1,0 +1,461 @@
+//! `sweep collect`: replicate statistics of a study's tables, and the paper's figures from them.
+//!
+//! For each case, the same table from every finished replicate (`profile.csv`, `profile_fractions.csv`,
+//! `itz_thickness.csv`) is combined row by row. A column whose text is identical in every replicate and
+//! row (the section distance, a size fraction's bounds, a quantity's name, a tolerance) is a key and is
+//! copied; every other column is a measured quantity q and becomes `q_mean` (arithmetic mean) and `q_std`
+//! (sample standard deviation, n − 1; empty for one replicate), over the replicates whose value is finite.
+//! The first column must be a key (replicates of one case share the box and the section grid, because the
+//! size sample is deterministic); a table whose replicates disagree on it is reported and skipped.
+//!
+//! Outputs in `<study out>/collect/`: one CSV per table with the columns `case`, the sweep keys,
+//! `replicates`, the key columns, then `q_mean`, `q_std` per quantity; and `plots/`: each profile quantity
+//! against distance, one chart per value of the other axes with one curve per value of an axis, shaded
+//! ±1 standard deviation over replicates (the layout of the seed paper's Figs. 4–9); and the per-fraction
+//! volume fractions of each case (its Fig. 3).
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+use crate::io::{ensure_dir, write_atomic};
+use crate::plot::{Chart, Series, line_chart};
+use crate::study::{Study, display_value};
+
+/// Tables combined over replicates, as the stages write them.
+pub const TABLES: [&str; 3] = ["profile.csv", "profile_fractions.csv", "itz_thickness.csv"];
+
+/// Profile quantities plotted against distance, with their axis labels.
+pub const PLOTTED: [(&str, &str); 5] = [
+    ("area_fraction", "volume fraction of cement V_V"),
+    ("area_fraction_norm", "V_V / bulk V_V"),
+    ("mean_free_path_um", "mean free path λ (µm)"),
+    ("bond_capacity", "bond capacity λ⁻³ (µm⁻³)"),
+    ("bond_capacity_norm", "λ⁻³ / bulk λ⁻³"),
+];
+
+/// A CSV read as text.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Table {
+    pub header: Vec<String>,
+    pub rows: Vec<Vec<String>>,
+}
+
+/// Reads a CSV file as text.
+pub fn read_table(path: &Path) -> Result<Table> {
+    let mut reader = csv::Reader::from_path(path).map_err(|e| Error::InputFile {
+        file: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    let header = reader
+        .headers()
+        .map_err(|e| Error::InputFile {
+            file: path.to_path_buf(),
+            message: e.to_string(),
+        })?
+        .iter()
+        .map(String::from)
+        .collect();
+    let mut rows = Vec::new();
+    for r in reader.records() {
+        let r = r.map_err(|e| Error::InputFile {
+            file: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        rows.push(r.iter().map(String::from).collect());
+    }
+    Ok(Table { header, rows })
+}
+
+/// Combines replicates of one table: key columns copied, quantities as mean and sample standard deviation.
+/// Returns None when the replicates do not share their first column (the row key).
+pub fn combine(replicates: &[Table]) -> Option<Table> {
+    let first = replicates.first()?;
+    if replicates
+        .iter()
+        .any(|t| t.header != first.header || t.rows.len() != first.rows.len())
+    {
+        return None;
+    }
+    let ncol = first.header.len();
+    let is_key: Vec<bool> = (0..ncol)
+        .map(|c| {
+            replicates
+                .iter()
+                .all(|t| t.rows.iter().zip(&first.rows).all(|(a, b)| a[c] == b[c]))
+        })
+        .collect();
+    if ncol == 0 || !is_key[0] {
+        return None;
+    }
+    let mut header: Vec<String> = vec!["replicates".into()];
+    for (c, h) in first.header.iter().enumerate() {
+        if is_key[c] {
+            header.push(h.clone());
+        }
+    }
+    for (c, h) in first.header.iter().enumerate() {
+        if !is_key[c] {
+            header.push(format!("{h}_mean"));
+            header.push(format!("{h}_std"));
+        }
+    }
+    let rows = (0..first.rows.len())
+        .map(|r| {
+            let mut row = vec![replicates.len().to_string()];
+            row.extend(
+                (0..ncol)
+                    .filter(|&c| is_key[c])
+                    .map(|c| first.rows[r][c].clone()),
+            );
+            for c in (0..ncol).filter(|&c| !is_key[c]) {
+                let values: Vec<f64> = replicates
+                    .iter()
+                    .filter_map(|t| t.rows[r][c].parse::<f64>().ok())
+                    .filter(|v| v.is_finite())
+                    .collect();
+                let (mean, std) = mean_std(&values);
+                row.push(mean.map_or(String::new(), |m| m.to_string()));
+                row.push(std.map_or(String::new(), |s| s.to_string()));
+            }
+            row
+        })
+        .collect();
+    Some(Table { header, rows })
+}
+
+/// Mean and sample standard deviation (None when undefined).
+pub fn mean_std(values: &[f64]) -> (Option<f64>, Option<f64>) {
+    let n = values.len();
+    if n == 0 {
+        return (None, None);
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    let std = (n > 1)
+        .then(|| (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt());
+    (Some(mean), std)
+}
+
+/// What `collect` wrote.
+#[derive(Debug, Default)]
+pub struct Collected {
+    pub tables: Vec<PathBuf>,
+    pub plots: Vec<PathBuf>,
+    /// Tasks without `done.json`.
+    pub missing: Vec<usize>,
+}
+
+/// Aggregates the finished tasks of a study into `<out>/collect/`.
+pub fn collect(study: &Study) -> Result<Collected> {
+    let dir = study.out.join("collect");
+    let plot_dir = dir.join("plots");
+    ensure_dir(&plot_dir)?;
+    let mut result = Collected::default();
+    let tasks = study.tasks();
+    result.missing = tasks
+        .iter()
+        .filter(|t| !study.is_done(t.index))
+        .map(|t| t.index)
+        .collect();
+    if result.missing.len() == tasks.len() {
+        return Err(Error::Run {
+            stage: "collect",
+            message: format!(
+                "no task of {} has finished: run `spacepack sweep run {} --all` first",
+                study.name,
+                study.path.display()
+            ),
+        });
+    }
+    // case -> table name -> combined table
+    let mut combined: BTreeMap<usize, BTreeMap<&str, Table>> = BTreeMap::new();
+    for case in 0..study.cases() {
+        let done: Vec<PathBuf> = tasks
+            .iter()
+            .filter(|t| t.case == case && study.is_done(t.index))
+            .map(|t| study.task_dir(t.index))
+            .collect();
+        for name in TABLES {
+            let files: Vec<PathBuf> = done
+                .iter()
+                .map(|d| d.join(name))
+                .filter(|p| p.exists())
+                .collect();
+            if files.is_empty() {
+                continue;
+            }
+            let tables = files
+                .iter()
+                .map(|f| read_table(f))
+                .collect::<Result<Vec<_>>>()?;
+            match combine(&tables) {
+                Some(t) => {
+                    combined.entry(case).or_default().insert(name, t);
+                }
+                None => tracing::warn!(
+                    "case {} ({}): the replicates' {name} differ in shape or in their first column; skipped",
+                    case,
+                    study.case_label(case)
+                ),
+            }
+        }
+    }
+    for name in TABLES {
+        let parts: Vec<(usize, &Table)> = combined
+            .iter()
+            .filter_map(|(case, m)| m.get(name).map(|t| (*case, t)))
+            .collect();
+        if parts.is_empty() {
+            continue;
+        }
+        let path = dir.join(name);
+        write_long(&path, study, &parts)?;
+        result.tables.push(path);
+    }
+    result.plots = plot_profiles(study, &combined, &plot_dir)?;
+    Ok(result)
+}
+
+/// Writes the cases' combined tables one under the other, with the case and its sweep values in front.
+/// Cases whose tables have other columns than the first one's are written to their own file.
+fn write_long(path: &Path, study: &Study, parts: &[(usize, &Table)]) -> Result<()> {
+    let header = &parts[0].1.header;
+    write_atomic(path, |w| {
+        let mut head = vec!["case".to_string()];
+        head.extend(study.axes.iter().map(|(k, _)| k.clone()));
+        head.extend(header.iter().cloned());
+        writeln!(w, "{}", head.join(","))?;
+        for (case, table) in parts {
+            if &table.header != header {
+                continue;
+            }
+            let prefix: Vec<String> = std::iter::once(case.to_string())
+                .chain(study.case_values(*case).into_iter().map(display_value))
+                .collect();
+            for row in &table.rows {
+                writeln!(w, "{},{}", prefix.join(","), row.join(","))?;
+            }
+        }
+        Ok(())
+    })
+}
+
+fn column(table: &Table, name: &str) -> Option<usize> {
+    table.header.iter().position(|h| h == name)
+}
+
+/// (x, mean, std) of quantity `q` against `distance_um`.
+fn profile_points(table: &Table, q: &str) -> Option<Vec<(f64, f64, f64)>> {
+    let x = column(table, "distance_um")?;
+    let m = column(table, &format!("{q}_mean"))?;
+    let s = column(table, &format!("{q}_std"));
+    Some(
+        table
+            .rows
+            .iter()
+            .filter_map(|r| {
+                let xv = r[x].parse::<f64>().ok()?;
+                let mv = r[m].parse::<f64>().ok()?;
+                let sv = s.and_then(|s| r[s].parse::<f64>().ok()).unwrap_or(0.0);
+                Some((xv, mv, sv))
+            })
+            .collect(),
+    )
+}
+
+fn series(label: String, points: &[(f64, f64, f64)]) -> Series {
+    Series {
+        label,
+        points: points.iter().map(|p| (p.0, p.1)).collect(),
+        band: points.iter().map(|p| (p.0, p.1 - p.2, p.1 + p.2)).collect(),
+    }
+}
+
+fn file_safe(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '.' || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+fn plot_profiles(
+    study: &Study,
+    combined: &BTreeMap<usize, BTreeMap<&str, Table>>,
+    dir: &Path,
+) -> Result<Vec<PathBuf>> {
+    let mut written = Vec::new();
+    let profile = |case: usize| combined.get(&case).and_then(|m| m.get("profile.csv"));
+    let distance = "distance to the interface (µm)".to_string();
+    // Figs. 4–9: for each axis, curves over its values with the other axes held.
+    // Axes with two or more values get their own charts; with none such, the first axis (or, with no
+    // axes at all, the one case) is drawn alone.
+    let all_single = study.axes.iter().all(|(_, v)| v.len() < 2);
+    let no_axis = [("replicates".to_string(), vec![toml::Value::from("all")])];
+    let axes: &[(String, Vec<toml::Value>)] = if study.axes.is_empty() {
+        &no_axis
+    } else {
+        &study.axes
+    };
+    for (q, y_label) in PLOTTED {
+        for (k, (key, values)) in axes.iter().enumerate() {
+            if values.len() < 2 && !(all_single && k == 0) {
+                continue;
+            }
+            let mut groups: BTreeMap<Vec<String>, Vec<usize>> = BTreeMap::new();
+            for case in 0..study.cases() {
+                let others: Vec<String> = study
+                    .case_values(case)
+                    .iter()
+                    .enumerate()
+                    .filter(|(j, _)| *j != k && study.axes[*j].1.len() > 1)
+                    .map(|(j, v)| format!("{}={}", study.axes[j].0, display_value(v)))
+                    .collect();
+                groups.entry(others).or_default().push(case);
+            }
+            for (others, cases) in groups {
+                let series: Vec<Series> = cases
+                    .iter()
+                    .filter_map(|&c| {
+                        let pts = profile_points(profile(c)?, q)?;
+                        let value = study
+                            .case_values(c)
+                            .get(k)
+                            .map_or("all".into(), |v| display_value(v));
+                        Some(series(format!("{key} = {value}"), &pts))
+                    })
+                    .collect();
+                if series.is_empty() {
+                    continue;
+                }
+                let title = if others.is_empty() {
+                    format!("{}: {q}", study.name)
+                } else {
+                    format!("{}: {q}, {}", study.name, others.join(", "))
+                };
+                let stem = format!(
+                    "{q}_by_{}{}",
+                    file_safe(key),
+                    others
+                        .iter()
+                        .map(|o| format!("_{}", file_safe(o)))
+                        .collect::<String>()
+                );
+                let png = dir.join(format!("{stem}.png"));
+                let chart = Chart {
+                    title,
+                    x_label: distance.clone(),
+                    y_label: y_label.to_string(),
+                    series,
+                    reference_y: q.ends_with("_norm").then_some(1.0),
+                    y_range: None,
+                };
+                line_chart(&chart, &png, Some(&dir.join(format!("{stem}.svg"))))?;
+                written.push(png);
+            }
+        }
+    }
+    // Fig. 3: each size fraction's volume fraction against distance, per case.
+    for case in 0..study.cases() {
+        let Some(t) = combined
+            .get(&case)
+            .and_then(|m| m.get("profile_fractions.csv"))
+        else {
+            continue;
+        };
+        let (Some(lo), Some(hi)) = (column(t, "fraction_min_um"), column(t, "fraction_max_um"))
+        else {
+            continue;
+        };
+        let mut by_fraction: BTreeMap<(String, String), Table> = BTreeMap::new();
+        for row in &t.rows {
+            by_fraction
+                .entry((row[lo].clone(), row[hi].clone()))
+                .or_insert_with(|| Table {
+                    header: t.header.clone(),
+                    rows: Vec::new(),
+                })
+                .rows
+                .push(row.clone());
+        }
+        let mut entries: Vec<_> = by_fraction.into_iter().collect();
+        entries.sort_by(|a, b| {
+            let v = |s: &String| s.parse::<f64>().unwrap_or(f64::INFINITY);
+            v(&a.0.0).total_cmp(&v(&b.0.0))
+        });
+        let series: Vec<Series> = entries
+            .iter()
+            .filter_map(|((a, b), table)| {
+                let pts = profile_points(table, "area_fraction")?;
+                Some(series(format!("{a}–{b} µm"), &pts))
+            })
+            .collect();
+        if series.is_empty() {
+            continue;
+        }
+        let label = study.case_label(case);
+        let stem = format!("fractions_case{case}");
+        let png = dir.join(format!("{stem}.png"));
+        let chart = Chart {
+            title: if label.is_empty() {
+                format!("{}: volume fraction of each size fraction", study.name)
+            } else {
+                format!("{}: size fractions, {label}", study.name)
+            },
+            x_label: distance.clone(),
+            y_label: "volume fraction of the size fraction".into(),
+            series,
+            reference_y: None,
+            y_range: None,
+        };
+        line_chart(&chart, &png, Some(&dir.join(format!("{stem}.svg"))))?;
+        written.push(png);
+    }
+    Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn table(rows: &[[&str; 3]]) -> Table {
+        Table {
+            header: vec!["distance_um".into(), "tol".into(), "phi".into()],
+            rows: rows
+                .iter()
+                .map(|r| r.iter().map(|s| s.to_string()).collect())
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn keys_are_copied_and_quantities_get_mean_and_sample_std() {
+        let a = table(&[["0.5", "0.05", "0.2"], ["1.5", "0.05", "0.4"]]);
+        let b = table(&[["0.5", "0.05", "0.4"], ["1.5", "0.05", ""]]);
+        let c = combine(&[a, b]).unwrap();
+        assert_eq!(
+            c.header,
+            vec!["replicates", "distance_um", "tol", "phi_mean", "phi_std"]
+        );
+        assert_eq!(c.rows[0][..3], ["2", "0.5", "0.05"]);
+        let mean: f64 = c.rows[0][3].parse().unwrap();
+        let std: f64 = c.rows[0][4].parse().unwrap();
+        assert!((mean - 0.3).abs() < 1e-12);
+        assert!((std - 0.02f64.sqrt()).abs() < 1e-12); // sample std of {0.2, 0.4}
+        // An empty cell is left out: one value, no standard deviation.
+        assert_eq!(c.rows[1][3], "0.4");
+        assert_eq!(c.rows[1][4], "");
+    }
+
+    #[test]
+    fn replicates_that_disagree_on_the_row_key_are_not_combined() {
+        let a = table(&[["0.5", "0.05", "0.2"]]);
+        let b = table(&[["0.6", "0.05", "0.2"]]);
+        assert!(combine(&[a, b]).is_none());
+    }
+}
