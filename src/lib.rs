@@ -11,6 +11,7 @@
 //! [`slurm`] (batch studies); [`plot`] and [`progress`].
 
 pub mod collect;
+pub mod configuration;
 pub mod contacts;
 pub mod error;
 pub mod grid;

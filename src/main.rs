@@ -57,6 +57,14 @@ enum Command {
         #[command(flatten)]
         args: SceneArgs,
     },
+    /// Run the packing stage and the configuration measures (nearest neighbours, g(r), contacts).
+    Configuration {
+        scene: PathBuf,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        args: SceneArgs,
+    },
     /// Batch studies: a base scene swept over keys, with replicates.
     #[command(subcommand)]
     Sweep(SweepCommand),
@@ -168,6 +176,9 @@ fn execute(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Run { scene, out, args } => run_stages(scene.as_deref(), out, &args, None),
         Command::Pack { scene, out, args } => run_stages(Some(&scene), out, &args, Some(&["pack"])),
+        Command::Configuration { scene, out, args } => {
+            run_stages(Some(&scene), out, &args, Some(&["pack", "configuration"]))
+        }
         Command::Sweep(cmd) => sweep(cmd),
         Command::Psd { scene, json, args } => {
             let loaded = scene::load(Some(&scene), &args.set)?;
@@ -276,7 +287,18 @@ fn run_stages(
     args: &SceneArgs,
     only: Option<&[&str]>,
 ) -> anyhow::Result<()> {
-    let loaded = scene::load(scene_path, &args.set)?;
+    let mut loaded = scene::load(scene_path, &args.set)?;
+    // A subcommand named after a stage runs it with its defaults when the scene has no table for it.
+    if let Some(stage) = only.and_then(|o| o.iter().find(|s| **s != "pack"))
+        && !loaded.has_table(stage)
+    {
+        let mut set = args.set.clone();
+        set.push(format!("{stage}={{}}"));
+        set.push(format!("seed={}", loaded.seed()));
+        let seed_generated = loaded.seed_generated;
+        loaded = scene::load(scene_path, &set)?;
+        loaded.seed_generated = seed_generated;
+    }
     let out = out.unwrap_or_else(|| Path::new("out").join(&loaded.scene.name));
     let manifest = pipeline::run(&loaded, &out, only)?;
     tracing::info!(

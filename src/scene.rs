@@ -54,6 +54,9 @@ pub struct Scene {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mix: Option<Mix>,
     pub pack: Pack,
+    /// Configuration measures (nearest neighbours, pair correlation, contacts); runs when present.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub configuration: Option<crate::configuration::ConfigurationSettings>,
 }
 
 /// The kind of size distribution.
@@ -192,6 +195,11 @@ impl LoadedScene {
             key: key.into(),
             message: message.into(),
         }
+    }
+
+    /// Whether the scene has the top-level table `name`.
+    pub fn has_table(&self, name: &str) -> bool {
+        toml::from_str::<toml::Table>(&self.to_toml()).is_ok_and(|t| t.contains_key(name))
     }
 
     /// The resolved scene as TOML: overrides applied, the seed filled in, paths made absolute.
@@ -400,6 +408,9 @@ fn validate(l: &LoadedScene) -> Result<()> {
                 return Err(l.value_error("pack.max_attempts", "must be at least 1"));
             }
         }
+    }
+    if let Some(c) = &s.configuration {
+        c.validate(l)?;
     }
     if s.pack.method != Method::Rsa && s.pack.max_attempts.is_some() {
         return Err(l.value_error(

@@ -269,3 +269,47 @@ fn bad_usage_exits_2() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("/no/such/scene.toml"));
 }
+
+#[test]
+fn configuration_measures_a_packing_from_any_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    let (out, out_s) = out_dir(&dir, "conf");
+    let o = spacepack(&[
+        "-q",
+        "configuration",
+        &scene("rsa-mono.toml"),
+        "--out",
+        &out_s,
+        "--set",
+        "mix.particles=500",
+        "--set",
+        "configuration.gap_max_um=5",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in [
+        "nearest_neighbour.csv",
+        "pair_correlation.csv",
+        "contacts.csv",
+        "configuration_profile.csv",
+    ] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let nn = &manifest["results"]["configuration"]["nearest_neighbour_gap_um"];
+    // RSA never overlaps: every nearest-neighbour gap is ≥ 0.
+    assert!(
+        nn["q10"].as_f64().unwrap() >= 0.0 && nn["mean"].as_f64().unwrap() > 0.0,
+        "{nn}"
+    );
+    let o = spacepack(&[
+        "configuration",
+        &scene("rsa-mono.toml"),
+        "--out",
+        &out_s,
+        "--set",
+        "configuration.axis=w",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("configuration.axis"), "{}", stderr(&o));
+}
