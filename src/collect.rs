@@ -24,15 +24,79 @@ use crate::plot::{Chart, Series, line_chart};
 use crate::study::{Study, display_value};
 
 /// Tables combined over replicates, as the stages write them.
-pub const TABLES: [&str; 3] = ["profile.csv", "profile_fractions.csv", "itz_thickness.csv"];
+pub const TABLES: [&str; 7] = [
+    "profile.csv",
+    "profile_fractions.csv",
+    "itz_thickness.csv",
+    "nearest_neighbour.csv",
+    "pair_correlation.csv",
+    "contacts.csv",
+    "configuration_profile.csv",
+];
 
-/// Profile quantities plotted against distance, with their axis labels.
-pub const PLOTTED: [(&str, &str); 5] = [
-    ("area_fraction", "volume fraction of cement V_V"),
-    ("area_fraction_norm", "V_V / bulk V_V"),
-    ("mean_free_path_um", "mean free path λ (µm)"),
-    ("bond_capacity", "bond capacity λ⁻³ (µm⁻³)"),
-    ("bond_capacity_norm", "λ⁻³ / bulk λ⁻³"),
+/// A chart family: a quantity of a combined table against one of its columns, over the rows where
+/// `filter` (column, value) holds.
+pub struct PlotSpec {
+    pub table: &'static str,
+    pub x: &'static str,
+    pub x_label: &'static str,
+    pub quantity: &'static str,
+    pub y_label: &'static str,
+    pub filter: Option<(&'static str, &'static str)>,
+}
+
+const DISTANCE: &str = "distance to the interface (µm)";
+
+const fn profile(quantity: &'static str, y_label: &'static str) -> PlotSpec {
+    PlotSpec {
+        table: "profile.csv",
+        x: "distance_um",
+        x_label: DISTANCE,
+        quantity,
+        y_label,
+        filter: None,
+    }
+}
+
+/// The charts `collect` draws (each only when its table is there).
+pub const PLOTS: [PlotSpec; 9] = [
+    profile("area_fraction", "volume fraction of cement V_V"),
+    profile("area_fraction_norm", "V_V / bulk V_V"),
+    profile("mean_free_path_um", "mean free path λ (µm)"),
+    profile("bond_capacity", "bond capacity λ⁻³ (µm⁻³)"),
+    profile("bond_capacity_norm", "λ⁻³ / bulk λ⁻³"),
+    PlotSpec {
+        table: "nearest_neighbour.csv",
+        x: "gap_max_um",
+        x_label: "nearest-neighbour gap (µm)",
+        quantity: "cumulative",
+        y_label: "fraction of particles with a smaller gap",
+        filter: Some(("group", "all")),
+    },
+    PlotSpec {
+        table: "pair_correlation.csv",
+        x: "distance_um",
+        x_label: "centre distance r (µm)",
+        quantity: "g",
+        y_label: "pair correlation g(r)",
+        filter: Some(("kind", "centres")),
+    },
+    PlotSpec {
+        table: "pair_correlation.csv",
+        x: "distance_um",
+        x_label: "surface gap h (µm)",
+        quantity: "g",
+        y_label: "surface-gap pair correlation",
+        filter: Some(("kind", "gaps")),
+    },
+    PlotSpec {
+        table: "configuration_profile.csv",
+        x: "distance_um",
+        x_label: DISTANCE,
+        quantity: "mean_nn_gap_um",
+        y_label: "mean nearest-neighbour gap (µm)",
+        filter: None,
+    },
 ];
 
 /// A CSV read as text.
@@ -245,17 +309,27 @@ fn column(table: &Table, name: &str) -> Option<usize> {
     table.header.iter().position(|h| h == name)
 }
 
-/// (x, mean, std) of quantity `q` against `distance_um`.
-fn profile_points(table: &Table, q: &str) -> Option<Vec<(f64, f64, f64)>> {
-    let x = column(table, "distance_um")?;
+/// (x, mean, std) of quantity `q` against column `x`, over the rows where `filter` holds.
+fn points(
+    table: &Table,
+    x: &str,
+    q: &str,
+    filter: Option<(&str, &str)>,
+) -> Option<Vec<(f64, f64, f64)>> {
+    let xc = column(table, x)?;
     let m = column(table, &format!("{q}_mean"))?;
     let s = column(table, &format!("{q}_std"));
+    let f = match filter {
+        Some((c, v)) => Some((column(table, c)?, v)),
+        None => None,
+    };
     Some(
         table
             .rows
             .iter()
+            .filter(|r| f.is_none_or(|(c, v)| r[c] == v))
             .filter_map(|r| {
-                let xv = r[x].parse::<f64>().ok()?;
+                let xv = r[xc].parse::<f64>().ok()?;
                 let mv = r[m].parse::<f64>().ok()?;
                 let sv = s.and_then(|s| r[s].parse::<f64>().ok()).unwrap_or(0.0);
                 Some((xv, mv, sv))
@@ -290,8 +364,7 @@ fn plot_profiles(
     dir: &Path,
 ) -> Result<Vec<PathBuf>> {
     let mut written = Vec::new();
-    let profile = |case: usize| combined.get(&case).and_then(|m| m.get("profile.csv"));
-    let distance = "distance to the interface (µm)".to_string();
+    let table = |case: usize, name: &str| combined.get(&case).and_then(|m| m.get(name));
     // Figs. 4–9: for each axis, curves over its values with the other axes held.
     // Axes with two or more values get their own charts; with none such, the first axis (or, with no
     // axes at all, the one case) is drawn alone.
@@ -302,7 +375,8 @@ fn plot_profiles(
     } else {
         &study.axes
     };
-    for (q, y_label) in PLOTTED {
+    for spec in &PLOTS {
+        let q = spec.quantity;
         for (k, (key, values)) in axes.iter().enumerate() {
             if values.len() < 2 && !(all_single && k == 0) {
                 continue;
@@ -322,7 +396,7 @@ fn plot_profiles(
                 let series: Vec<Series> = cases
                     .iter()
                     .filter_map(|&c| {
-                        let pts = profile_points(profile(c)?, q)?;
+                        let pts = points(table(c, spec.table)?, spec.x, q, spec.filter)?;
                         let value = study
                             .case_values(c)
                             .get(k)
@@ -334,12 +408,16 @@ fn plot_profiles(
                     continue;
                 }
                 let title = if others.is_empty() {
-                    format!("{}: {q}", study.name)
+                    format!("{}: {}", study.name, spec.y_label)
                 } else {
-                    format!("{}: {q}, {}", study.name, others.join(", "))
+                    format!("{}: {}, {}", study.name, spec.y_label, others.join(", "))
                 };
+                let family = spec
+                    .filter
+                    .map_or(q.to_string(), |(_, v)| format!("{q}_{v}"));
+                let family = format!("{}_{family}", spec.table.trim_end_matches(".csv"));
                 let stem = format!(
-                    "{q}_by_{}{}",
+                    "{family}_by_{}{}",
                     file_safe(key),
                     others
                         .iter()
@@ -349,8 +427,8 @@ fn plot_profiles(
                 let png = dir.join(format!("{stem}.png"));
                 let chart = Chart {
                     title,
-                    x_label: distance.clone(),
-                    y_label: y_label.to_string(),
+                    x_label: spec.x_label.to_string(),
+                    y_label: spec.y_label.to_string(),
                     series,
                     reference_y: q.ends_with("_norm").then_some(1.0),
                     y_range: None,
@@ -391,7 +469,7 @@ fn plot_profiles(
         let series: Vec<Series> = entries
             .iter()
             .filter_map(|((a, b), table)| {
-                let pts = profile_points(table, "area_fraction")?;
+                let pts = points(table, "distance_um", "area_fraction", None)?;
                 Some(series(format!("{a}–{b} µm"), &pts))
             })
             .collect();
@@ -407,7 +485,7 @@ fn plot_profiles(
             } else {
                 format!("{}: size fractions, {label}", study.name)
             },
-            x_label: distance.clone(),
+            x_label: DISTANCE.into(),
             y_label: "volume fraction of the size fraction".into(),
             series,
             reference_y: None,

@@ -7,17 +7,21 @@
 //! distance to the closest other sphere (µm; negative when they overlap). Found with the cell grid by a
 //! search radius doubled until a neighbour lies within it, so the cost is linear in N.
 //!
-//! **Pair correlation of centres** with the container's edge handled exactly: the Ohser–Stoyan estimator
-//! ĝ(bin) = Σ_{i≠j, |x_i−x_j| ∈ bin} 1/γ̄_W(|x_i−x_j|) / (λ² ∫_bin 4πr² dr), λ² = N(N−1)/V², where γ̄_W is the
-//! isotropised set covariance of the box window W = a × b × c (Ohser & Mücklich, Statistical Analysis of
-//! Microstructures in Materials Science, 2000, ch. 4):
-//! γ̄_W(r) = abc − (r/2)(ab + bc + ca) + (2r²/3π)(a + b + c) − r³/(4π), valid for r ≤ min(a, b, c).
-//! Without the correction (γ̄_W = V) ĝ falls below 1 with r because pairs that would reach past the walls
-//! are missing. For polydisperse packings the **surface-gap pair correlation** uses the gap h = |x_i − x_j|
-//! − r_i − r_j with the same pair weights, normalised by what independently placed spheres of the same
-//! radii would give: (1/V²) Σ_{i≠j} ∫_bin 4π (h + r_i + r_j)² dh, summed in closed form from Σr and Σr².
-//! For equal spheres it is ĝ of centres shifted by 2r.
-//!
+//! **Pair correlation** with the container's edge handled exactly by the translation estimator (Ohser &
+//! Mücklich, Statistical Analysis of Microstructures in Materials Science, 2000, ch. 4; Stoyan & Stoyan,
+//! 1994): the centre of sphere i can only lie in its window W_i, the box shrunk by r_i on every side, so a
+//! pair at separation vector h can only be seen with probability ∝ the set covariance
+//! γ_ij(h) = |W_i ∩ (W_j − h)| = Π_k max(0, min(hi_i, hi_j − h_k) − max(lo_i, lo_j − h_k)). Each ordered pair
+//! is weighted 1/γ_ij(h_ij) and the sum is divided by what independently placed spheres of the same radii
+//! give, Σ_{i≠j} |shell| / (|W_i| |W_j|), |shell| = ∫_bin 4π s² ds; that sum is evaluated in O(N) from
+//! Σ w_i r_i^p, w_i = 1/|W_i|. Two curves are written: `centres` bins the centre distance r (the classical
+//! g(r); for equal spheres exactly the translation estimator of g), `gaps` bins the surface gap
+//! h = r − r_i − r_j (|shell| = ∫_bin 4π (h + r_i + r_j)² dh), the form that is meaningful for polydisperse
+//! packings. An ideal gas gives 1 for both; without the correction (every γ taken as the box volume) the
+//! estimate falls below 1 with distance because the pairs reaching past the walls are missing. The
+//! estimator assumes the centres are spread uniformly over their windows; the layering of a dense packing
+//! against the walls (the ITZ itself) breaks that assumption within a few diameters of the walls, which
+//! pulls the far tail of ĝ a few per cent below 1 in small boxes. Compare methods on equal boxes.
 //! **Contacts**: a pair is in contact when its gap is at most `contact_tolerance · min(r_i, r_j)`; the
 //! coordination number z_i counts a sphere's contacts; a **rattler** has z_i < 4, fewer than the d + 1
 //! contacts a frictionless sphere needs to be held in place in 3-D.
@@ -237,120 +241,132 @@ fn gap(a: &crate::packing::Sphere, b: &crate::packing::Sphere) -> f64 {
     d2.sqrt() - a.radius - b.radius
 }
 
-/// Isotropised set covariance of an a × b × c box, γ̄_W(r) (valid for r ≤ min(a, b, c)).
-pub fn box_covariance(size: [f64; 3], r: f64) -> f64 {
-    let [a, b, c] = size;
-    let pi = std::f64::consts::PI;
-    a * b * c - 0.5 * r * (a * b + b * c + c * a) + 2.0 * r * r / (3.0 * pi) * (a + b + c)
-        - r.powi(3) / (4.0 * pi)
+/// The window of a sphere's centre: the box shrunk by its radius (per axis: lo, hi).
+fn window(packing: &Packing, r: f64) -> [(f64, f64); 3] {
+    [0, 1, 2].map(|k| (packing.box_min[k] + r, packing.box_max[k] - r))
 }
 
-/// A histogram bin of the pair correlation: its range and the two estimates.
+/// Set covariance γ_ij(h) = |W_i ∩ (W_j − h)| of two box windows at separation h = x_j − x_i.
+pub fn translation_covariance(wi: &[(f64, f64); 3], wj: &[(f64, f64); 3], h: [f64; 3]) -> f64 {
+    (0..3)
+        .map(|k| (wi[k].1.min(wj[k].1 - h[k]) - wi[k].0.max(wj[k].0 - h[k])).max(0.0))
+        .product()
+}
+
+/// A histogram bin of a pair correlation: its range, the ordered pairs in it and the estimate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PairBin {
     pub lo: f64,
     pub hi: f64,
-    /// Ordered pairs counted in the bin.
     pub pairs: u64,
     pub g: f64,
 }
 
-/// Pair correlation of centres on `bins` bins over [0, r_max] (r_max ≤ the smallest box edge), with the
-/// edge correction when `edge_corrected` (else γ̄_W = V).
+/// What the pair correlations bin.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PairDistance {
+    /// The centre distance r.
+    Centres,
+    /// The surface gap r − r_i − r_j.
+    Gaps,
+}
+
+/// Pair correlation on `bins` bins over [0, max) (see the module documentation); `edge_corrected = false`
+/// weights every pair by 1/|box| instead of 1/γ_ij, to show what the correction does.
 pub fn pair_correlation(
     packing: &Packing,
-    r_max: f64,
+    kind: PairDistance,
+    max: f64,
     bins: usize,
     edge_corrected: bool,
 ) -> Vec<PairBin> {
-    let size = packing.box_size();
-    let r_max = r_max.min(size.iter().cloned().fold(f64::INFINITY, f64::min));
-    let volume = packing.box_volume();
-    let n = packing.spheres.len() as f64;
-    let width = r_max / bins as f64;
-    let mut weight = vec![0.0; bins];
-    let mut pairs = vec![0u64; bins];
-    for_pairs_within(
-        packing,
-        |i, j, d| {
-            let _ = (i, j);
-            if d < r_max {
-                let k = ((d / width) as usize).min(bins - 1);
-                let w = if edge_corrected {
-                    1.0 / box_covariance(size, d)
-                } else {
-                    1.0 / volume
-                };
-                weight[k] += 2.0 * w;
-                pairs[k] += 2;
-            }
-        },
-        r_max,
-    );
-    let lambda2 = n * (n - 1.0) / (volume * volume);
-    (0..bins)
-        .map(|k| {
-            let (lo, hi) = (k as f64 * width, (k + 1) as f64 * width);
-            let shell = 4.0 / 3.0 * std::f64::consts::PI * (hi.powi(3) - lo.powi(3));
-            PairBin {
-                lo,
-                hi,
-                pairs: pairs[k],
-                g: weight[k] / (lambda2 * shell),
-            }
-        })
-        .collect()
-}
-
-/// Surface-gap pair correlation on `bins` bins over [0, gap_max] (see the module documentation).
-pub fn gap_correlation(packing: &Packing, gap_max: f64, bins: usize) -> Vec<PairBin> {
-    let size = packing.box_size();
     let s = &packing.spheres;
     let r_big = s.iter().map(|x| x.radius).fold(0.0, f64::max);
-    let reach = (2.0 * r_big + gap_max).min(size.iter().cloned().fold(f64::INFINITY, f64::min));
-    let width = gap_max / bins as f64;
+    let reach = match kind {
+        PairDistance::Centres => max,
+        PairDistance::Gaps => max + 2.0 * r_big,
+    };
+    let windows: Vec<[(f64, f64); 3]> = s.iter().map(|x| window(packing, x.radius)).collect();
+    let volume = |w: &[(f64, f64); 3]| w.iter().map(|(a, b)| (b - a).max(0.0)).product::<f64>();
+    let width = max / bins as f64;
     let mut weight = vec![0.0; bins];
     let mut pairs = vec![0u64; bins];
-    for_pairs_within(
-        packing,
-        |i, j, d| {
-            let h = d - s[i].radius - s[j].radius;
-            if (0.0..gap_max).contains(&h) && d <= reach {
-                let k = ((h / width) as usize).min(bins - 1);
-                weight[k] += 2.0 / box_covariance(size, d);
-                pairs[k] += 2;
+    let box_volume = packing.box_volume();
+    for_pairs_within(packing, reach, |i, j, d| {
+        let x = match kind {
+            PairDistance::Centres => d,
+            PairDistance::Gaps => d - s[i].radius - s[j].radius,
+        };
+        if !(0.0..max).contains(&x) {
+            return;
+        }
+        let k = ((x / width) as usize).min(bins - 1);
+        let h = [0, 1, 2].map(|a| s[j].center[a] - s[i].center[a]);
+        let g_ij = if edge_corrected {
+            translation_covariance(&windows[i], &windows[j], h)
+        } else {
+            box_volume
+        };
+        let g_ji = if edge_corrected {
+            translation_covariance(&windows[j], &windows[i], h.map(|v| -v))
+        } else {
+            box_volume
+        };
+        if g_ij > 0.0 && g_ji > 0.0 {
+            weight[k] += 1.0 / g_ij + 1.0 / g_ji;
+            pairs[k] += 2;
+        }
+    });
+    // Σ_{i≠j} w_i w_j (r_i + r_j)^p for p = 0, 1, 2 from single sums, w_i = 1/|W_i| (or 1/|box|).
+    let w: Vec<f64> = windows
+        .iter()
+        .map(|win| {
+            if edge_corrected {
+                1.0 / volume(win)
+            } else {
+                1.0 / box_volume
             }
-        },
-        reach,
+        })
+        .collect();
+    let sum = |f: &dyn Fn(usize) -> f64| (0..s.len()).map(f).sum::<f64>();
+    let r = |i: usize| s[i].radius;
+    let (w0, w1, w2) = (
+        sum(&|i| w[i]),
+        sum(&|i| w[i] * r(i)),
+        sum(&|i| w[i] * r(i) * r(i)),
     );
-    // Σ_{i≠j} (h + r_i + r_j)² = N(N−1)h² + 4(N−1)S1·h + 2(N−1)S2 + 2(S1² − S2).
-    let n = s.len() as f64;
-    let s1: f64 = s.iter().map(|x| x.radius).sum();
-    let s2: f64 = s.iter().map(|x| x.radius * x.radius).sum();
-    let (c2, c1, c0) = (
-        n * (n - 1.0),
-        4.0 * (n - 1.0) * s1,
-        2.0 * (n - 1.0) * s2 + 2.0 * (s1 * s1 - s2),
+    let (q0, q1, q2) = (
+        sum(&|i| w[i] * w[i]),
+        sum(&|i| w[i] * w[i] * r(i)),
+        sum(&|i| w[i] * w[i] * r(i) * r(i)),
     );
-    let antiderivative = |h: f64| c2 * h.powi(3) / 3.0 + c1 * h * h / 2.0 + c0 * h;
-    let volume = packing.box_volume();
+    let c0 = w0 * w0 - q0;
+    let c1 = 2.0 * (w1 * w0 - q1);
+    let c2 = 2.0 * (w2 * w0 - q2) + 2.0 * (w1 * w1 - q2);
+    let four_pi = 4.0 * std::f64::consts::PI;
+    // Expected weight in [lo, hi): ∫ 4π Σ w_i w_j (x + s_ij)² dx for gaps, ∫ 4π x² dx Σ w_i w_j for centres.
+    let expected = |lo: f64, hi: f64| match kind {
+        PairDistance::Centres => four_pi * c0 * (hi.powi(3) - lo.powi(3)) / 3.0,
+        PairDistance::Gaps => {
+            let f = |x: f64| c0 * x.powi(3) / 3.0 + c1 * x * x + c2 * x;
+            four_pi * (f(hi) - f(lo))
+        }
+    };
     (0..bins)
         .map(|k| {
             let (lo, hi) = (k as f64 * width, (k + 1) as f64 * width);
-            let expected = 4.0 * std::f64::consts::PI * (antiderivative(hi) - antiderivative(lo))
-                / (volume * volume);
             PairBin {
                 lo,
                 hi,
                 pairs: pairs[k],
-                g: weight[k] / expected,
+                g: weight[k] / expected(lo, hi),
             }
         })
         .collect()
 }
 
 /// Calls `f(i, j, centre distance)` once for every pair i < j with centre distance < `reach`.
-fn for_pairs_within(packing: &Packing, mut f: impl FnMut(usize, usize, f64), reach: f64) {
+fn for_pairs_within(packing: &Packing, reach: f64, mut f: impl FnMut(usize, usize, f64)) {
     let s = &packing.spheres;
     let r_min = s.iter().map(|x| x.radius).fold(f64::INFINITY, f64::min);
     let cell = (0.5 * reach).max(2.0 * r_min);
@@ -416,8 +432,15 @@ impl Stage for ConfigurationStage {
                 .cloned()
                 .fold(f64::INFINITY, f64::min)
         });
-        let centres = pair_correlation(packing, r_max, settings.r_bins, true);
-        let gaps = gap_correlation(packing, settings.gap_max_um, settings.gap_bins);
+        let centres =
+            pair_correlation(packing, PairDistance::Centres, r_max, settings.r_bins, true);
+        let gaps = pair_correlation(
+            packing,
+            PairDistance::Gaps,
+            settings.gap_max_um,
+            settings.gap_bins,
+            true,
+        );
         write_pair_correlation(&ctx.out.join("pair_correlation.csv"), &centres, &gaps)?;
         write_contacts(&ctx.out.join("contacts.csv"), &edges, &fraction, &per)?;
         write_profile(
@@ -532,10 +555,21 @@ fn write_nearest_neighbour(
 
 fn write_pair_correlation(path: &Path, centres: &[PairBin], gaps: &[PairBin]) -> Result<()> {
     write_atomic(path, |w| {
-        writeln!(w, "kind,distance_min_um,distance_max_um,pairs,g")?;
+        writeln!(
+            w,
+            "kind,distance_um,distance_min_um,distance_max_um,pairs,g"
+        )?;
         for (kind, bins) in [("centres", centres), ("gaps", gaps)] {
             for b in bins {
-                writeln!(w, "{kind},{},{},{},{}", b.lo, b.hi, b.pairs, b.g)?;
+                writeln!(
+                    w,
+                    "{kind},{},{},{},{},{}",
+                    0.5 * (b.lo + b.hi),
+                    b.lo,
+                    b.hi,
+                    b.pairs,
+                    b.g
+                )?;
             }
         }
         Ok(())
@@ -677,7 +711,7 @@ mod tests {
         let per = per_sphere(&p, 0.01);
         assert!(per.nn_gap.iter().all(|&g| (g - 1.0).abs() < 1e-12)); // a − 2R
         assert!(per.contacts.iter().all(|&c| c == 0));
-        let g = pair_correlation(&p, 6.0, 120, true);
+        let g = pair_correlation(&p, PairDistance::Centres, 6.0, 120, true);
         let peak_bins: Vec<usize> = g
             .iter()
             .enumerate()
@@ -707,8 +741,8 @@ mod tests {
             box_max: [20.0; 3],
             spheres,
         };
-        let corrected = pair_correlation(&p, 8.0, 8, true);
-        let naive = pair_correlation(&p, 8.0, 8, false);
+        let corrected = pair_correlation(&p, PairDistance::Centres, 8.0, 8, true);
+        let naive = pair_correlation(&p, PairDistance::Centres, 8.0, 8, false);
         for b in &corrected[1..] {
             assert!((b.g - 1.0).abs() < 0.05, "{b:?}");
         }
@@ -717,34 +751,45 @@ mod tests {
     }
 
     #[test]
-    fn box_covariance_is_the_volume_at_zero_and_falls_with_the_surface() {
-        let size = [2.0, 3.0, 4.0];
-        assert_eq!(box_covariance(size, 0.0), 24.0);
-        // Monte Carlo-free check at small r: dγ̄/dr(0) = −(ab + bc + ca)/2 = −S/4 (S the surface area 52).
-        let h = 1e-6;
-        assert!(((box_covariance(size, h) - 24.0) / h + 13.0).abs() < 1e-4);
+    fn translation_covariance_of_two_windows() {
+        let w = [(0.0, 2.0), (0.0, 3.0), (0.0, 4.0)];
+        assert_eq!(translation_covariance(&w, &w, [0.0; 3]), 24.0);
+        assert_eq!(
+            translation_covariance(&w, &w, [0.5, -1.0, 0.0]),
+            1.5 * 2.0 * 4.0
+        );
+        assert_eq!(translation_covariance(&w, &w, [2.5, 0.0, 0.0]), 0.0);
+        let small = [(1.0, 1.5), (0.0, 3.0), (0.0, 4.0)];
+        // W_i ∩ (W_j − h) along x: [0, 2] ∩ [1 − 0.25, 1.5 − 0.25] = [0.75, 1.25].
+        assert_eq!(
+            translation_covariance(&w, &small, [0.25, 0.0, 0.0]),
+            0.5 * 3.0 * 4.0
+        );
     }
 
     #[test]
-    fn box_covariance_matches_the_direction_average_of_the_set_covariance() {
-        // γ_W(h) = Π (L_k − |h_k|), averaged over uniformly random directions (Monte Carlo).
-        let size = [2.0, 3.0, 4.0];
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-        for r in [0.5, 1.5] {
-            let m = 200_000;
-            let mut sum = 0.0;
-            for _ in 0..m {
-                let z: f64 = rng.random_range(-1.0..1.0);
-                let phi: f64 = rng.random_range(0.0..std::f64::consts::TAU);
-                let s = (1.0 - z * z).sqrt();
-                let u = [s * phi.cos(), s * phi.sin(), z];
-                sum += (0..3).map(|k| size[k] - r * u[k].abs()).product::<f64>();
-            }
-            let mc = sum / m as f64;
-            assert!(
-                (mc / box_covariance(size, r) - 1.0).abs() < 2e-3,
-                "r {r}: {mc}"
-            );
+    fn an_ideal_gas_of_two_sizes_has_gap_correlation_one() {
+        // Overlapping spheres placed independently, each centre uniform in its own window.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let l = 30.0;
+        let spheres = (0..3000)
+            .map(|i| {
+                let r = if i % 3 == 0 { 2.0 } else { 0.5 };
+                Sphere {
+                    id: i,
+                    center: [0, 1, 2].map(|_| rng.random_range(r..l - r)),
+                    radius: r,
+                }
+            })
+            .collect();
+        let p = Packing {
+            box_min: [0.0; 3],
+            box_max: [l; 3],
+            spheres,
+        };
+        let gaps = pair_correlation(&p, PairDistance::Gaps, 6.0, 6, true);
+        for b in &gaps {
+            assert!((b.g - 1.0).abs() < 0.05, "{b:?}");
         }
     }
 
