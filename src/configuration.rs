@@ -127,7 +127,7 @@ impl ConfigurationSettings {
             }
         }
         if let Some(f) = &self.fractions_um
-            && (f.len() < 2 || f.windows(2).any(|w| !(w[1] > w[0])) || f[0] <= 0.0)
+            && (f.len() < 2 || f.windows(2).any(|w| w[1] <= w[0] || w[1].is_nan()) || f[0] <= 0.0)
         {
             return Err(scene.value_error(
                 &key("fractions_um"),
@@ -524,8 +524,8 @@ fn write_nearest_neighbour(
             let group = if t == nf { "all" } else { "fraction" };
             let total = totals[t].max(1) as f64;
             let mut cumulative = 0u64;
-            for b in 0..=bins {
-                cumulative += counts[t][b];
+            for (b, &count) in counts[t].iter().enumerate() {
+                cumulative += count;
                 let (g0, g1, wdt) = if b == 0 {
                     (f64::NEG_INFINITY, 0.0, f64::NAN)
                 } else {
@@ -534,7 +534,7 @@ fn write_nearest_neighbour(
                 let density = if b == 0 {
                     String::new()
                 } else {
-                    (counts[t][b] as f64 / total / wdt).to_string()
+                    (count as f64 / total / wdt).to_string()
                 };
                 let g0 = if g0.is_finite() {
                     g0.to_string()
@@ -543,8 +543,7 @@ fn write_nearest_neighbour(
                 };
                 writeln!(
                     w,
-                    "{group},{lo},{hi},{g0},{g1},{},{density},{}",
-                    counts[t][b],
+                    "{group},{lo},{hi},{g0},{g1},{count},{density},{}",
                     cumulative as f64 / total
                 )?;
             }
