@@ -111,24 +111,8 @@ enum SweepCommand {
     Slurm {
         #[command(flatten)]
         study: StudyArgs,
-        #[arg(long)]
-        partition: Option<String>,
-        /// Wall time per task, e.g. 01:00:00.
-        #[arg(long)]
-        time: Option<String>,
-        #[arg(long)]
-        account: Option<String>,
-        /// Memory per task, e.g. 2G.
-        #[arg(long)]
-        mem: Option<String>,
-        /// At most K array elements at once (--array=0-(N-1)%K).
-        #[arg(long, value_name = "K")]
-        max_parallel: Option<usize>,
-        #[arg(long, default_value_t = 1)]
-        cpus_per_task: usize,
-        /// Let both sbatch calls wait for their jobs to end.
-        #[arg(long)]
-        wait: bool,
+        #[command(flatten)]
+        options: spacepack::slurm::SlurmOptions,
     },
     /// Aggregate finished tasks: replicate mean, standard deviation and count; the paper's figures.
     Collect {
@@ -235,26 +219,8 @@ fn sweep(cmd: SweepCommand) -> anyhow::Result<()> {
                 }
             }
         }
-        SweepCommand::Slurm {
-            study,
-            partition,
-            time,
-            account,
-            mem,
-            max_parallel,
-            cpus_per_task,
-            wait,
-        } => {
+        SweepCommand::Slurm { study, options } => {
             let s = load(&study)?;
-            let options = spacepack::slurm::SlurmOptions {
-                partition,
-                time,
-                account,
-                mem,
-                max_parallel,
-                cpus_per_task,
-                wait,
-            };
             let binary = std::env::current_exe()?;
             print!("{}", spacepack::slurm::script(&s, &binary, &options));
         }

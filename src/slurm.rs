@@ -11,20 +11,29 @@ use std::path::Path;
 
 use crate::study::Study;
 
-/// Options for the generated job scripts.
-#[derive(Debug, Clone, Default)]
+/// Options for the generated job scripts (also the flags of `spacepack sweep slurm`).
+#[derive(Debug, Clone, Default, clap::Args)]
 pub struct SlurmOptions {
+    /// Slurm partition.
+    #[arg(long)]
     pub partition: Option<String>,
-    /// Wall time per task, Slurm syntax (e.g. `01:00:00`).
+    /// Wall time per task, Slurm syntax (e.g. 01:00:00).
+    #[arg(long)]
     pub time: Option<String>,
+    /// Account to charge.
+    #[arg(long)]
     pub account: Option<String>,
-    /// Memory per task, Slurm syntax (e.g. `2G`).
+    /// Memory per task, Slurm syntax (e.g. 2G).
+    #[arg(long)]
     pub mem: Option<String>,
-    /// At most this many array elements at once (`%K`).
+    /// At most K array elements at once (--array=0-(N-1)%K).
+    #[arg(long, value_name = "K")]
     pub max_parallel: Option<usize>,
-    /// CPUs per task (default 1: each task is single-threaded).
+    /// CPUs per task (each task is single-threaded by default).
+    #[arg(long, default_value_t = 1)]
     pub cpus_per_task: usize,
-    /// Make both `sbatch` calls wait for their jobs (`--wait`), for scripts and tests.
+    /// Make both sbatch calls wait for their jobs (--wait), for scripts and tests.
+    #[arg(long)]
     pub wait: bool,
 }
 
