@@ -21,5 +21,6 @@ pub mod progress;
 pub mod psd;
 pub mod rsa;
 pub mod scene;
+pub mod tessellation;
 
 pub use error::{Error, Result};
