@@ -12,7 +12,10 @@
 pub mod contacts;
 pub mod error;
 pub mod grid;
+pub mod hydrate;
+pub mod hydration;
 pub mod io;
+pub mod microstructure;
 pub mod pack;
 pub mod packing;
 pub mod pipeline;

@@ -57,6 +57,14 @@ enum Command {
         #[command(flatten)]
         args: SceneArgs,
     },
+    /// Pack (or read) the scene's packing and hydrate it ([hydration] table).
+    Hydrate {
+        scene: PathBuf,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        args: SceneArgs,
+    },
     /// Print the size distribution: d10/d50/d90, particles, container edge, specific surface.
     Psd {
         scene: PathBuf,
@@ -107,6 +115,9 @@ fn execute(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Run { scene, out, args } => run_stages(scene.as_deref(), out, &args, None),
         Command::Pack { scene, out, args } => run_stages(Some(&scene), out, &args, Some(&["pack"])),
+        Command::Hydrate { scene, out, args } => {
+            run_stages(Some(&scene), out, &args, Some(&["hydration"]))
+        }
         Command::Psd { scene, json, args } => {
             let loaded = scene::load(Some(&scene), &args.set)?;
             let (report, mix) = pack::psd_report(&loaded)?;
@@ -133,6 +144,11 @@ fn run_stages(
     only: Option<&[&str]>,
 ) -> anyhow::Result<()> {
     let loaded = scene::load(scene_path, &args.set)?;
+    if only == Some(&["hydration"]) && loaded.scene.hydration.is_none() {
+        return Err(loaded
+            .value_error("hydration", "`spacepack hydrate` needs a [hydration] table")
+            .into());
+    }
     let out = out.unwrap_or_else(|| Path::new("out").join(&loaded.scene.name));
     let manifest = pipeline::run(&loaded, &out, only)?;
     tracing::info!(

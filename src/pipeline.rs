@@ -29,7 +29,10 @@ pub trait Stage: Sync {
 }
 
 /// The registered stages, in the order they run.
-pub const STAGES: &[&dyn Stage] = &[&crate::pack::PackStage];
+pub const STAGES: &[&dyn Stage] = &[
+    &crate::pack::PackStage,
+    &crate::hydrate::HydrationStage,
+];
 
 /// What the stages share.
 pub struct RunContext<'a> {

@@ -37,6 +37,9 @@ pub struct Scene {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mix: Option<Mix>,
     pub pack: Pack,
+    /// `[hydration]`: hydrate the packing (see [`crate::hydration::Hydration`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hydration: Option<crate::hydration::Hydration>,
 }
 
 /// The kind of size distribution.
@@ -383,6 +386,9 @@ fn validate(l: &LoadedScene) -> Result<()> {
                 return Err(l.value_error("pack.max_attempts", "must be at least 1"));
             }
         }
+    }
+    if let Some(h) = &s.hydration {
+        crate::hydration::validate(h, l)?;
     }
     if s.pack.method != Method::Rsa && s.pack.max_attempts.is_some() {
         return Err(l.value_error(

@@ -1,0 +1,241 @@
+//! The hydration stage: runs [`crate::hydration::Model`] on the packing of the run and writes its files.
+//!
+//! Runs when the scene has a `[hydration]` table (or through `spacepack hydrate`). Writes, into the output
+//! folder:
+//!
+//! * `hydration.csv`: one row per time step (and t = 0): `time_h`, `alpha` (degree of hydration by volume
+//!   of cement), `cement`, `gel`, `water`, `air` (volume fractions of the box, summing to 1),
+//!   `free_water_left` (free water over the initial water), `omega1_mean`, `omega2_mean`, `omega3_mean`
+//!   (free-surface fractions averaged over the particles with cement left), `n_diffusion` (particles with
+//!   cement left whose gel is at least δtr thick: in diffusion control).
+//! * `hydrated_<t>h.csv` at each snapshot: `id,x,y,z,r_in,r_out,r_fw` (µm).
+//! * `section_<t>h.png` at each snapshot: the phase map of the plane z = section_z of the box (Fig. 10).
+//! * `pore_connectivity.csv`: one row per snapshot (see [`crate::microstructure`]).
+//! * `hydration.png` / `.svg`: α against log10 time, with the water-limited ceiling dashed.
+
+use std::fmt::Write as _;
+use std::time::Instant;
+
+use serde_json::{Value, json};
+
+use crate::error::Result;
+use crate::hydration::{Hydration, Model, Params, Row, next_step};
+use crate::io::write_string_atomic;
+use crate::microstructure::{Connectivity, pore_connectivity, write_section_png};
+use crate::pipeline::{RunContext, Stage};
+use crate::plot::{Chart, Series, line_chart};
+use crate::progress::Progress;
+use crate::scene::Scene;
+
+/// 28 days in hours.
+pub const DAYS_28_H: f64 = 672.0;
+
+/// The hydration stage.
+pub struct HydrationStage;
+
+impl Stage for HydrationStage {
+    fn name(&self) -> &'static str {
+        "hydration"
+    }
+
+    fn wanted(&self, scene: &Scene) -> bool {
+        scene.hydration.is_some()
+    }
+
+    fn run(&self, ctx: &mut RunContext) -> Result<Value> {
+        let scene = ctx.scene;
+        let h = scene
+            .scene
+            .hydration
+            .as_ref()
+            .expect("wanted only with [hydration]");
+        let params = Params::new(h, scene.scene.cement.density_g_cm3);
+        let start = Instant::now();
+        let mut model = Model::new(ctx.packing(), params, scene.seed())?;
+        let mut snapshots: Vec<f64> = h.snapshots_h.clone();
+        snapshots.sort_by(f64::total_cmp);
+        snapshots.dedup();
+        let mut pending = snapshots.iter().copied().peekable();
+        let mut rows = vec![model.row()];
+        let mut pores = Vec::new();
+        let mut snapshot = |m: &Model, t: f64| -> Result<()> {
+            pores.push(write_snapshot(ctx, h, m, t)?);
+            Ok(())
+        };
+        while pending.next_if(|&t| t <= 0.0).is_some() {
+            snapshot(&model, 0.0)?;
+        }
+        let progress = Progress::new("hydration (h)", h.end_h.ceil() as u64);
+        while model.time_h < h.end_h {
+            let stop = pending.peek().copied().unwrap_or(h.end_h).min(h.end_h);
+            let dt = next_step(h, model.time_h, stop);
+            model.step(dt);
+            if (model.time_h - stop).abs() <= 1e-9 * stop.max(1.0) {
+                model.time_h = stop;
+            }
+            rows.push(model.row());
+            while let Some(t) = pending.next_if(|&t| t <= model.time_h) {
+                snapshot(&model, t)?;
+            }
+            progress.set(model.time_h as u64);
+        }
+        progress.finish();
+        let wall = start.elapsed().as_secs_f64();
+        write_rows(&ctx.out.join("hydration.csv"), &rows)?;
+        write_pores(&ctx.out.join("pore_connectivity.csv"), h, &pores)?;
+        plot_alpha(ctx, &rows, model.alpha_ceiling())?;
+        let last = rows.last().expect("at least the t = 0 row");
+        tracing::info!(
+            "hydrated {} particles to {} h: α = {:.4} (ceiling {:.4}), {} steps, {:.1} s",
+            model.r_in.len(),
+            last.time_h,
+            last.alpha,
+            model.alpha_ceiling(),
+            rows.len() - 1,
+            wall
+        );
+        Ok(json!({
+            "particles": model.r_in.len(),
+            "patches_per_sphere": model.patches(),
+            "steps": rows.len() - 1,
+            "neighbour_rebuilds": model.rebuilds,
+            "model_wall_time_s": wall,
+            "alpha_ceiling": model.alpha_ceiling(),
+            "alpha_28d": alpha_at(&rows, DAYS_28_H),
+            "alpha_final": last.alpha,
+            "free_water_left": last.free_water_left,
+            "snapshots": pores.iter().map(|(t, alpha, c)| json!({
+                "time_h": t, "alpha": alpha, "pores": c,
+            })).collect::<Vec<_>>(),
+        }))
+    }
+}
+
+/// α at time `t` by linear interpolation between rows; None past the last row.
+pub fn alpha_at(rows: &[Row], t: f64) -> Option<f64> {
+    let k = rows.iter().position(|r| r.time_h >= t)?;
+    if k == 0 {
+        return Some(rows[0].alpha);
+    }
+    let (a, b) = (rows[k - 1], rows[k]);
+    Some(a.alpha + (t - a.time_h) / (b.time_h - a.time_h) * (b.alpha - a.alpha))
+}
+
+/// A snapshot's time as written in file names: `77`, `0.5`, `87600`.
+pub fn time_label(t: f64) -> String {
+    format!("{t}")
+}
+
+fn write_snapshot(
+    ctx: &RunContext,
+    h: &Hydration,
+    m: &Model,
+    t: f64,
+) -> Result<(f64, f64, Connectivity)> {
+    let label = time_label(t);
+    let mut text = String::from("id,x,y,z,r_in,r_out,r_fw\n");
+    for i in 0..m.r_in.len() {
+        let c = m.centres[i];
+        writeln!(
+            text,
+            "{},{},{},{},{},{},{}",
+            m.ids[i], c[0], c[1], c[2], m.r_in[i], m.r_out[i], m.r_fw[i]
+        )
+        .expect("writing to a String cannot fail");
+    }
+    write_string_atomic(&ctx.out.join(format!("hydrated_{label}h.csv")), &text)?;
+    let z = m.box_min[2] + h.section_z * (m.box_max[2] - m.box_min[2]);
+    let alpha = m.alpha();
+    let title = format!(
+        "{}: t = {label} h, α = {alpha:.3}, section z = {z:.1} µm",
+        ctx.scene.scene.name
+    );
+    write_section_png(
+        &ctx.out.join(format!("section_{label}h.png")),
+        m,
+        z,
+        h.section_px,
+        &title,
+    )?;
+    Ok((t, alpha, pore_connectivity(m, h.voxel_um)))
+}
+
+fn write_rows(path: &std::path::Path, rows: &[Row]) -> Result<()> {
+    let mut text = String::from(
+        "time_h,alpha,cement,gel,water,air,free_water_left,omega1_mean,omega2_mean,omega3_mean,n_diffusion\n",
+    );
+    for r in rows {
+        writeln!(
+            text,
+            "{},{},{},{},{},{},{},{},{},{},{}",
+            r.time_h,
+            r.alpha,
+            r.cement,
+            r.gel,
+            r.water,
+            r.air,
+            r.free_water_left,
+            r.omega1_mean,
+            r.omega2_mean,
+            r.omega3_mean,
+            r.n_diffusion
+        )
+        .expect("writing to a String cannot fail");
+    }
+    write_string_atomic(path, &text)
+}
+
+fn write_pores(
+    path: &std::path::Path,
+    h: &Hydration,
+    pores: &[(f64, f64, Connectivity)],
+) -> Result<()> {
+    let mut text = String::from(
+        "time_h,alpha,voxel_um,pore_fraction,clusters,largest_cluster_fraction,connected_fraction,percolates\n",
+    );
+    for (t, alpha, c) in pores {
+        writeln!(
+            text,
+            "{t},{alpha},{},{},{},{},{},{}",
+            h.voxel_um,
+            c.pore_fraction,
+            c.clusters,
+            c.largest_cluster_fraction,
+            c.connected_fraction,
+            u8::from(c.percolates)
+        )
+        .expect("writing to a String cannot fail");
+    }
+    write_string_atomic(path, &text)
+}
+
+fn plot_alpha(ctx: &RunContext, rows: &[Row], ceiling: f64) -> Result<()> {
+    let series = |label: &str, f: fn(&Row) -> f64| Series {
+        label: label.into(),
+        points: rows
+            .iter()
+            .filter(|r| r.time_h > 0.0)
+            .map(|r| (r.time_h.log10(), f(r)))
+            .collect(),
+        band: Vec::new(),
+    };
+    let chart = Chart {
+        title: format!(
+            "Degree of hydration, {} (dashed: water-limited ceiling {ceiling:.3})",
+            ctx.scene.scene.name
+        ),
+        x_label: "log10(time / h)   (1: 10 h, 2: 4.2 d, 3: 42 d, 4: 1.1 y)".into(),
+        y_label: "α, mean ω1 (-)".into(),
+        series: vec![
+            series("α (by volume of cement)", |r| r.alpha),
+            series("mean ω1 (active surface)", |r| r.omega1_mean),
+        ],
+        reference_y: Some(ceiling),
+        y_range: Some((0.0, 1.05)),
+    };
+    line_chart(
+        &chart,
+        &ctx.out.join("hydration.png"),
+        Some(&ctx.out.join("hydration.svg")),
+    )
+}
