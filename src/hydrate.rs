@@ -221,7 +221,7 @@ fn plot_alpha(ctx: &RunContext, rows: &[Row], ceiling: f64) -> Result<()> {
     };
     let chart = Chart {
         title: format!(
-            "Degree of hydration, {} (dashed: water-limited ceiling {ceiling:.3})",
+            "α(t), {}; dashed: water-limited ceiling {ceiling:.3}",
             ctx.scene.scene.name
         ),
         x_label: "log10(time / h)   (1: 10 h, 2: 4.2 d, 3: 42 d, 4: 1.1 y)".into(),

@@ -90,38 +90,48 @@ pub fn write_section_png(path: &Path, m: &Model, z: f64, width_px: u32, title: &
     crate::plot::register_font();
     let (lx, ly) = (m.box_max[0] - m.box_min[0], m.box_max[1] - m.box_min[1]);
     let height_px = ((width_px as f64 * ly / lx).round() as u32).max(1);
-    let (left, right, top, bottom) = (110u32, 40u32, 70u32, 100u32);
-    let (w, h) = (width_px + left + right, height_px + top + bottom);
-    let mut buffer = vec![255u8; (w * h * 3) as usize];
+    let (left, right, bottom) = (110u32, 40u32, 100u32);
     let failed = |e: String| Error::Run {
         stage: "hydration",
         message: format!("{}: {e}", path.display()),
     };
-    let (xr, yr) = {
-        let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 26))
-            .margin_right(right)
-            .margin_top(10)
-            .x_label_area_size(bottom - 10)
-            .y_label_area_size(left)
-            .build_cartesian_2d(
-                m.box_min[0]..m.box_max[0],
-                m.box_min[1]..m.box_max[1],
-            )
-            .map_err(|e| failed(e.to_string()))?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("x (µm) — black: cement, grey: gel, white: water/air")
-            .y_desc("y (µm)")
-            .label_style(("sans-serif", 22))
-            .axis_desc_style(("sans-serif", 24))
-            .draw()
-            .map_err(|e| failed(e.to_string()))?;
-        root.present().map_err(|e| failed(e.to_string()))?;
-        chart.plotting_area().get_pixel_range()
-    };
+    // The caption's height is known only once drawn: draw, then grow the image so the plotting area is
+    // exactly width_px × height_px (square pixels), and draw again.
+    let w = width_px + left + right;
+    let mut h = height_px + bottom + 60;
+    let mut buffer = Vec::new();
+    let mut area = (0..0, 0..0);
+    for _ in 0..3 {
+        buffer = vec![255u8; (w * h * 3) as usize];
+        area = {
+            let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
+            let mut chart = ChartBuilder::on(&root)
+                .caption(title, ("sans-serif", 26))
+                .margin_right(right)
+                .margin_top(10)
+                .x_label_area_size(bottom - 10)
+                .y_label_area_size(left)
+                .build_cartesian_2d(m.box_min[0]..m.box_max[0], m.box_min[1]..m.box_max[1])
+                .map_err(|e| failed(e.to_string()))?;
+            chart
+                .configure_mesh()
+                .disable_mesh()
+                .x_desc("x (µm) — black: cement, grey: gel, white: water/air")
+                .y_desc("y (µm)")
+                .label_style(("sans-serif", 22))
+                .axis_desc_style(("sans-serif", 24))
+                .draw()
+                .map_err(|e| failed(e.to_string()))?;
+            root.present().map_err(|e| failed(e.to_string()))?;
+            chart.plotting_area().get_pixel_range()
+        };
+        let got = area.1.end - area.1.start;
+        if got == height_px as i32 {
+            break;
+        }
+        h = (h as i32 + height_px as i32 - got).max(1) as u32;
+    }
+    let (xr, yr) = area;
     let (px0, px1) = (xr.start.max(0) as usize, (xr.end as usize).min(w as usize));
     let (py0, py1) = (yr.start.max(0) as usize, (yr.end as usize).min(h as usize));
     let (nx, ny) = (px1 - px0, py1 - py0);
