@@ -52,33 +52,22 @@ impl Stage for HydrationStage {
         let params = Params::new(h, scene.scene.cement.density_g_cm3);
         let start = Instant::now();
         let mut model = Model::new(ctx.packing(), params, scene.seed())?;
-        let mut snapshots: Vec<f64> = h.snapshots_h.clone();
-        snapshots.sort_by(f64::total_cmp);
-        snapshots.dedup();
-        let mut pending = snapshots.iter().copied().peekable();
         let mut rows = vec![model.row()];
         let mut pores = Vec::new();
-        let mut snapshot = |m: &Model, t: f64| -> Result<()> {
-            pores.push(write_snapshot(ctx, h, m, t)?);
-            Ok(())
-        };
-        while pending.next_if(|&t| t <= 0.0).is_some() {
-            snapshot(&model, 0.0)?;
-        }
         let progress = Progress::new("hydration (h)", h.end_h.ceil() as u64);
-        while model.time_h < h.end_h {
-            let stop = pending.peek().copied().unwrap_or(h.end_h).min(h.end_h);
-            let dt = next_step(h, model.time_h, stop);
-            model.step(dt);
-            if (model.time_h - stop).abs() <= 1e-9 * stop.max(1.0) {
-                model.time_h = stop;
-            }
-            rows.push(model.row());
-            while let Some(t) = pending.next_if(|&t| t <= model.time_h) {
-                snapshot(&model, t)?;
-            }
-            progress.set(model.time_h as u64);
-        }
+        simulate(
+            &mut model,
+            h,
+            &h.snapshots_h,
+            |m, t| {
+                pores.push(write_snapshot(ctx, h, m, t)?);
+                Ok(())
+            },
+            |m| {
+                rows.push(m.row());
+                progress.set(m.time_h as u64);
+            },
+        )?;
         progress.finish();
         let wall = start.elapsed().as_secs_f64();
         write_rows(&ctx.out.join("hydration.csv"), &rows)?;
@@ -109,6 +98,38 @@ impl Stage for HydrationStage {
             })).collect::<Vec<_>>(),
         }))
     }
+}
+
+/// Steps `model` from its time to `h.end_h` on the schedule of `h`, landing exactly on every time of
+/// `stops` (in any order; those ≤ the start are taken at once), where `at_stop` is called; `each` is called
+/// after every step.
+pub fn simulate(
+    model: &mut Model,
+    h: &Hydration,
+    stops: &[f64],
+    mut at_stop: impl FnMut(&Model, f64) -> Result<()>,
+    mut each: impl FnMut(&Model),
+) -> Result<()> {
+    let mut stops: Vec<f64> = stops.to_vec();
+    stops.sort_by(f64::total_cmp);
+    stops.dedup();
+    let mut pending = stops.into_iter().peekable();
+    while let Some(t) = pending.next_if(|&t| t <= model.time_h) {
+        at_stop(model, t)?;
+    }
+    while model.time_h < h.end_h {
+        let stop = pending.peek().copied().unwrap_or(h.end_h).min(h.end_h);
+        let dt = next_step(h, model.time_h, stop);
+        model.step(dt);
+        if (model.time_h - stop).abs() <= 1e-9 * stop.max(1.0) {
+            model.time_h = stop;
+        }
+        each(model);
+        while let Some(t) = pending.next_if(|&t| t <= model.time_h) {
+            at_stop(model, t)?;
+        }
+    }
+    Ok(())
 }
 
 /// α at time `t` by linear interpolation between rows; None past the last row.

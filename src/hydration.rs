@@ -608,7 +608,8 @@ impl Model {
                 let mut active = 0usize;
                 for w in 0..words {
                     shield[w] |= out[w];
-                    active += (!(fw[w] | shield[w]) & full_word(tess.len(), w)).count_ones() as usize;
+                    active +=
+                        (!(fw[w] | shield[w]) & full_word(tess.len(), w)).count_ones() as usize;
                 }
                 *omega = [
                     active as f64 / n_patches,
@@ -638,9 +639,7 @@ pub fn ball(r: f64) -> f64 {
 pub fn next_step(h: &Hydration, t: f64, next_stop: f64) -> f64 {
     let dt = match h.schedule {
         Schedule::Fixed => h.dt_h,
-        Schedule::Log => h
-            .dt_h
-            .max(t * (10f64.powf(1.0 / h.steps_per_decade) - 1.0)),
+        Schedule::Log => h.dt_h.max(t * (10f64.powf(1.0 / h.steps_per_decade) - 1.0)),
     };
     if t + dt >= next_stop - 1e-9 * next_stop.max(1.0) {
         next_stop - t
@@ -714,7 +713,10 @@ mod tests {
         assert!((a_tr - 0.20543).abs() < 2e-4, "{a_tr}");
         for (alpha, t) in [(0.25, 37.353), (0.5, 123.734), (0.75, 340.106)] {
             let got = time_of(&history, alpha);
-            assert!((got - t).abs() < 2e-4 * t + 0.02, "α {alpha}: {got} h, exact {t}");
+            assert!(
+                (got - t).abs() < 2e-4 * t + 0.02,
+                "α {alpha}: {got} h, exact {t}"
+            );
         }
         // The three spheres hold exactly the gel and the air of the balance.
         let (ri, ro, rf) = (m.r_in[0], m.r_out[0], m.r_fw[0]);
@@ -737,7 +739,10 @@ mod tests {
             }
         }
         assert!(errors[0] < 1e-3 && errors[2] < 3e-5, "{errors:?}");
-        assert!(errors[1] < errors[0] / 5.0 && errors[2] < errors[1], "{errors:?}");
+        assert!(
+            errors[1] < errors[0] / 5.0 && errors[2] < errors[1],
+            "{errors:?}"
+        );
     }
 
     /// 2×2×2 spheres of radius 10 µm on a cubic lattice at the φ of w/c `wc` (a 0.06 µm gap at w/c 0.3).
@@ -768,7 +773,11 @@ mod tests {
             run(&mut m, 1.0, 400.0, |m| {
                 let r = m.row();
                 let total = m.cement() + m.gel + m.water + m.air;
-                assert!((total - v).abs() < 1e-9 * v, "{curing:?} t {}: {total} vs {v}", m.time_h);
+                assert!(
+                    (total - v).abs() < 1e-9 * v,
+                    "{curing:?} t {}: {total} vs {v}",
+                    m.time_h
+                );
                 assert!((r.cement + r.gel + r.water + r.air - 1.0).abs() < 1e-12);
                 assert!([r.cement, r.gel, r.water, r.air].iter().all(|&x| x >= 0.0));
                 // ν times the reacted cement is gel; the seed's air is 0.04 of it when sealed.
@@ -787,7 +796,10 @@ mod tests {
     #[test]
     fn sealed_wc_030_never_exceeds_three_quarters() {
         // α_max = (w/c)/0.40 = 0.75 sealed; saturated (w/c)/0.387 = 0.775 (exact-cases.md).
-        for (curing, ceiling) in [(Curing::Sealed, 0.75), (Curing::Saturated, 0.3 / (1.2 / 3.1))] {
+        for (curing, ceiling) in [
+            (Curing::Sealed, 0.75),
+            (Curing::Saturated, 0.3 / (1.2 / 3.1)),
+        ] {
             let mut m = Model::new(&lattice(0.3), params(1.0, curing, 2), 3).unwrap();
             assert!((m.alpha_ceiling() - ceiling).abs() < 1e-9);
             let mut top: f64 = 0.0;
@@ -827,7 +839,11 @@ mod tests {
         let m = Model::new(&packing, params(0.05, Curing::Sealed, 6), 11).unwrap();
         for i in 0..3 {
             for k in 0..3 {
-                assert!((m.omega[i][k] - 0.75).abs() < 0.01, "{i} {k}: {:?}", m.omega[i]);
+                assert!(
+                    (m.omega[i][k] - 0.75).abs() < 0.01,
+                    "{i} {k}: {:?}",
+                    m.omega[i]
+                );
             }
         }
     }

@@ -316,10 +316,16 @@ mod tests {
         m.box_max = [20.0, 10.0, 10.0];
         m.r_out[0] = 6.0;
         let c = pore_connectivity(&m, 0.25);
-        assert!(c.percolates, "the corners of the cross-section stay open: {c:?}");
+        assert!(
+            c.percolates,
+            "the corners of the cross-section stay open: {c:?}"
+        );
         m.r_out[0] = 7.5f64.hypot(7.5);
         let c = pore_connectivity(&m, 0.25);
-        assert!(!c.percolates && c.connected_fraction == 0.0 && c.clusters == 2, "{c:?}");
+        assert!(
+            !c.percolates && c.connected_fraction == 0.0 && c.clusters == 2,
+            "{c:?}"
+        );
         assert!((c.largest_cluster_fraction - 0.5).abs() < 1e-9, "{c:?}");
         // No spheres within reach: one cluster, all pore, connected.
         m.r_out[0] = 0.0;

@@ -31,7 +31,7 @@ pub trait Stage: Sync {
 /// The registered stages, in the order they run.
 pub const STAGES: &[&dyn Stage] = &[
     &crate::pack::PackStage,
-    &crate::hydrate::HydrationStage,
+    &crate::hydrate::HydrationStage, // [hydration]
 ];
 
 /// What the stages share.

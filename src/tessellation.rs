@@ -361,15 +361,7 @@ mod tests {
                 let rot = random_rotation(rng.random(), rng.random(), rng.random());
                 let mut bits = vec![0; t.words()];
                 // Centre at distance z from the lower x wall (a negative z puts the centre outside).
-                cover_by_walls(
-                    &t,
-                    &rot,
-                    [z, 5.0, 5.0],
-                    1.0,
-                    [0.0; 3],
-                    [10.0; 3],
-                    &mut bits,
-                );
+                cover_by_walls(&t, &rot, [z, 5.0, 5.0], 1.0, [0.0; 3], [10.0; 3], &mut bits);
                 let f = count(&bits) as f64 / t.len() as f64;
                 worst = worst.max((f - exact).abs());
             }

@@ -79,7 +79,10 @@ fn hydrate_writes_the_series_snapshots_images_and_pores() {
     assert_eq!(manifest["results"]["hydration"]["patches_per_sphere"], 240);
     let pores = std::fs::read_to_string(out.join("pore_connectivity.csv")).unwrap();
     assert_eq!(pores.lines().count(), 4);
-    assert!(pores.lines().nth(1).unwrap().ends_with(",1"), "fresh paste percolates: {pores}");
+    assert!(
+        pores.lines().nth(1).unwrap().ends_with(",1"),
+        "fresh paste percolates: {pores}"
+    );
 }
 
 #[test]
