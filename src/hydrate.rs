@@ -168,7 +168,7 @@ fn write_snapshot(
     let z = m.box_min[2] + h.section_z * (m.box_max[2] - m.box_min[2]);
     let alpha = m.alpha();
     let title = format!(
-        "{}: t = {label} h, α = {alpha:.3}, section z = {z:.1} µm",
+        "{}: t = {label} h, α = {alpha:.3}, z = {z:.1} µm",
         ctx.scene.scene.name
     );
     write_section_png(

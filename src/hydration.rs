@@ -83,8 +83,8 @@ pub enum Schedule {
 }
 
 /// `[hydration]`: the model's constants, the time stepping and the outputs. Defaults are the seed's where
-/// it gives a value; K0, δtr and β are not in the seed and their defaults are assumed (values of the order
-/// van Breugel's HYMOSTRUC works with, chosen so one 20 µm particle is half hydrated after about 5 days).
+/// it gives a value; K0, δtr and β are not in the seed and their defaults are assumed, not calibrated (with
+/// them one free 20 µm particle is half hydrated after 123.7 h, the exact case the tests check).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Hydration {

@@ -90,14 +90,18 @@ pub fn write_section_png(path: &Path, m: &Model, z: f64, width_px: u32, title: &
     crate::plot::register_font();
     let (lx, ly) = (m.box_max[0] - m.box_min[0], m.box_max[1] - m.box_min[1]);
     let height_px = ((width_px as f64 * ly / lx).round() as u32).max(1);
-    let (left, right, bottom) = (110u32, 40u32, 100u32);
+    // At least 760 px across so the caption and the axis legend stay whole for small sections.
+    // The section is centred, with the extra width split between the two sides.
+    let (left, bottom) = (110u32, 100u32);
+    let extra = 760u32.saturating_sub(width_px + left + 40);
+    let right = 40 + extra / 2;
     let failed = |e: String| Error::Run {
         stage: "hydration",
         message: format!("{}: {e}", path.display()),
     };
     // The caption's height is known only once drawn: draw, then grow the image so the plotting area is
     // exactly width_px × height_px (square pixels), and draw again.
-    let w = width_px + left + right;
+    let w = width_px + left + right + extra - extra / 2;
     let mut h = height_px + bottom + 60;
     let mut buffer = Vec::new();
     let mut area = (0..0, 0..0);
@@ -108,6 +112,7 @@ pub fn write_section_png(path: &Path, m: &Model, z: f64, width_px: u32, title: &
             let mut chart = ChartBuilder::on(&root)
                 .caption(title, ("sans-serif", 26))
                 .margin_right(right)
+                .margin_left(extra - extra / 2)
                 .margin_top(10)
                 .x_label_area_size(bottom - 10)
                 .y_label_area_size(left)
@@ -116,6 +121,8 @@ pub fn write_section_png(path: &Path, m: &Model, z: f64, width_px: u32, title: &
             chart
                 .configure_mesh()
                 .disable_mesh()
+                .x_labels((width_px / 80).max(3) as usize)
+                .y_labels((height_px / 80).max(3) as usize)
                 .x_desc("x (µm) — black: cement, grey: gel, white: water/air")
                 .y_desc("y (µm)")
                 .label_style(("sans-serif", 22))

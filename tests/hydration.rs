@@ -86,6 +86,31 @@ fn hydrate_writes_the_series_snapshots_images_and_pores() {
 }
 
 #[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |threads: &str| {
+        let out = dir.path().join(threads);
+        let o = spacepack(&[
+            "-q",
+            "--threads",
+            threads,
+            "hydrate",
+            &scene("hydration-tiny.toml"),
+            "--out",
+            &out.display().to_string(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        [
+            "hydration.csv",
+            "hydrated_2000h.csv",
+            "pore_connectivity.csv",
+        ]
+        .map(|f| std::fs::read(out.join(f)).unwrap())
+    };
+    assert!(run("1") == run("2"));
+}
+
+#[test]
 fn hydrate_needs_a_hydration_table_and_valid_keys() {
     let o = spacepack(&["-q", "hydrate", &scene("rsa-mono.toml")]);
     assert_eq!(o.status.code(), Some(2));
