@@ -849,6 +849,54 @@ mod tests {
     }
 
     #[test]
+    fn bvh_candidates_give_the_all_pairs_free_surfaces_after_growth() {
+        // 120 RSA spheres at φ ≈ 0.35, hydrated fast so the radii grow well past the neighbour margin.
+        let d: Vec<f64> = (0..120).map(|i| 4.0 + (i % 7) as f64).collect();
+        let solid: f64 = d.iter().map(|d| ball(d / 2.0)).sum();
+        let edge = (solid / 0.35).cbrt();
+        let packing = crate::rsa::pack(
+            &d,
+            [0.0; 3],
+            [edge; 3],
+            2,
+            100_000,
+            &crate::progress::Progress::hidden(),
+        )
+        .unwrap()
+        .packing;
+        let mut m = Model::new(&packing, params(0.5, Curing::Sealed, 2), 4).unwrap();
+        run(&mut m, 0.5, 20.0, |_| {});
+        assert!(m.rebuilds > 1, "the lists were rebuilt: {}", m.rebuilds);
+        let contacts = m.omega.iter().filter(|o| o[1] < 0.9).count();
+        assert!(contacts > 20, "gel shells are in contact: {contacts}");
+        let n = m.r_in.len();
+        let patches = m.patches() as f64;
+        for i in (0..n).filter(|&i| m.r_in[i] > 0.0) {
+            let mut free = [0.0; 2];
+            for (k, r) in [&m.r_out, &m.r_fw].into_iter().enumerate() {
+                let mut bits = vec![0; m.tess.words()];
+                let (c, rot) = (m.centres[i], &m.rot[i]);
+                tessellation::cover_by_walls(
+                    &m.tess, rot, c, r[i], m.box_min, m.box_max, &mut bits,
+                );
+                for j in (0..n).filter(|&j| j != i) {
+                    tessellation::cover_by_sphere(
+                        &m.tess,
+                        rot,
+                        c,
+                        r[i],
+                        m.centres[j],
+                        r[j],
+                        &mut bits,
+                    );
+                }
+                free[k] = 1.0 - tessellation::count(&bits) as f64 / patches;
+            }
+            assert_eq!([m.omega[i][1], m.omega[i][2]], free, "particle {i}");
+        }
+    }
+
+    #[test]
     fn log_steps_land_on_the_stops() {
         let h: Hydration = toml::from_str("").unwrap();
         assert_eq!(next_step(&h, 0.0, 77.0), 0.5);
