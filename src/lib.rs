@@ -15,7 +15,10 @@ pub mod configuration;
 pub mod contacts;
 pub mod error;
 pub mod grid;
+pub mod hydrate;
+pub mod hydration;
 pub mod io;
+pub mod microstructure;
 pub mod pack;
 pub mod packing;
 pub mod pipeline;
@@ -26,5 +29,6 @@ pub mod rsa;
 pub mod scene;
 pub mod slurm;
 pub mod study;
+pub mod tessellation;
 
 pub use error::{Error, Result};

@@ -65,6 +65,14 @@ enum Command {
         #[command(flatten)]
         args: SceneArgs,
     },
+    /// Pack (or read) the scene's packing and hydrate it ([hydration] table; defaults when absent).
+    Hydrate {
+        scene: PathBuf,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        args: SceneArgs,
+    },
     /// Batch studies: a base scene swept over keys, with replicates.
     #[command(subcommand)]
     Sweep(SweepCommand),
@@ -162,6 +170,9 @@ fn execute(command: Command) -> anyhow::Result<()> {
         Command::Pack { scene, out, args } => run_stages(Some(&scene), out, &args, Some(&["pack"])),
         Command::Configuration { scene, out, args } => {
             run_stages(Some(&scene), out, &args, Some(&["pack", "configuration"]))
+        }
+        Command::Hydrate { scene, out, args } => {
+            run_stages(Some(&scene), out, &args, Some(&["pack", "hydration"]))
         }
         Command::Sweep(cmd) => sweep(cmd),
         Command::Psd { scene, json, args } => {

@@ -32,6 +32,7 @@ pub trait Stage: Sync {
 pub const STAGES: &[&dyn Stage] = &[
     &crate::pack::PackStage,
     &crate::configuration::ConfigurationStage,
+    &crate::hydrate::HydrationStage, // [hydration]
 ];
 
 /// What the stages share.

@@ -57,6 +57,9 @@ pub struct Scene {
     /// Configuration measures (nearest neighbours, pair correlation, contacts); runs when present.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub configuration: Option<crate::configuration::ConfigurationSettings>,
+    /// `[hydration]`: hydrate the packing (see [`crate::hydration::Hydration`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hydration: Option<crate::hydration::Hydration>,
 }
 
 /// The kind of size distribution.
@@ -411,6 +414,9 @@ fn validate(l: &LoadedScene) -> Result<()> {
     }
     if let Some(c) = &s.configuration {
         c.validate(l)?;
+    }
+    if let Some(h) = &s.hydration {
+        crate::hydration::validate(h, l)?;
     }
     if s.pack.method != Method::Rsa && s.pack.max_attempts.is_some() {
         return Err(l.value_error(
