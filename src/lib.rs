@@ -21,5 +21,8 @@ pub mod progress;
 pub mod psd;
 pub mod rsa;
 pub mod scene;
+pub mod section_image;
+pub mod sections;
+pub mod stereology;
 
 pub use error::{Error, Result};

@@ -57,6 +57,14 @@ enum Command {
         #[command(flatten)]
         args: SceneArgs,
     },
+    /// Pack and section: the packing stage, then the sections stage (needs a [sections] table).
+    Sections {
+        scene: PathBuf,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        args: SceneArgs,
+    },
     /// Print the size distribution: d10/d50/d90, particles, container edge, specific surface.
     Psd {
         scene: PathBuf,
@@ -107,6 +115,18 @@ fn execute(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Run { scene, out, args } => run_stages(scene.as_deref(), out, &args, None),
         Command::Pack { scene, out, args } => run_stages(Some(&scene), out, &args, Some(&["pack"])),
+        Command::Sections { scene, out, args } => {
+            let loaded = scene::load(Some(&scene), &args.set)?;
+            if loaded.scene.sections.is_none() {
+                return Err(loaded
+                    .value_error(
+                        "sections",
+                        "`spacepack sections` needs a [sections] table in the scene",
+                    )
+                    .into());
+            }
+            run_loaded(&loaded, out, Some(&["pack", "sections"]))
+        }
         Command::Psd { scene, json, args } => {
             let loaded = scene::load(Some(&scene), &args.set)?;
             let (report, mix) = pack::psd_report(&loaded)?;
@@ -133,8 +153,16 @@ fn run_stages(
     only: Option<&[&str]>,
 ) -> anyhow::Result<()> {
     let loaded = scene::load(scene_path, &args.set)?;
+    run_loaded(&loaded, out, only)
+}
+
+fn run_loaded(
+    loaded: &scene::LoadedScene,
+    out: Option<PathBuf>,
+    only: Option<&[&str]>,
+) -> anyhow::Result<()> {
     let out = out.unwrap_or_else(|| Path::new("out").join(&loaded.scene.name));
-    let manifest = pipeline::run(&loaded, &out, only)?;
+    let manifest = pipeline::run(loaded, &out, only)?;
     tracing::info!(
         "done: {} (seed {}); outputs in {}",
         manifest.scene_name,

@@ -29,7 +29,7 @@ pub trait Stage: Sync {
 }
 
 /// The registered stages, in the order they run.
-pub const STAGES: &[&dyn Stage] = &[&crate::pack::PackStage];
+pub const STAGES: &[&dyn Stage] = &[&crate::pack::PackStage, &crate::sections::SectionsStage];
 
 /// What the stages share.
 pub struct RunContext<'a> {

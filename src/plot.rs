@@ -38,7 +38,8 @@ pub struct Chart {
     pub y_range: Option<(f64, f64)>,
 }
 
-fn register_font() {
+/// Registers the embedded DejaVu Sans as "sans-serif" (once); every drawing with text calls it first.
+pub fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular())

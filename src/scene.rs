@@ -37,6 +37,9 @@ pub struct Scene {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mix: Option<Mix>,
     pub pack: Pack,
+    /// `[sections]`: serial sections parallel to the interface (the ITZ profiles).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sections: Option<crate::sections::SectionsTable>,
 }
 
 /// The kind of size distribution.
@@ -383,6 +386,9 @@ fn validate(l: &LoadedScene) -> Result<()> {
                 return Err(l.value_error("pack.max_attempts", "must be at least 1"));
             }
         }
+    }
+    if let Some(sections) = &s.sections {
+        sections.validate(l)?;
     }
     if s.pack.method != Method::Rsa && s.pack.max_attempts.is_some() {
         return Err(l.value_error(

@@ -1,0 +1,644 @@
+//! The sections stage: `[sections]` of a scene, serial sections parallel to the interface of the packing
+//! (see [`crate::stereology`] for what is measured and how), written as profiles, an ITZ thickness table,
+//! plots and section images.
+//!
+//! Outputs (µm): `profile.csv` (one row per section distance), `profile_fractions.csv` (one row per
+//! distance and size fraction), `itz_thickness.csv`, the plots `profile_*.png`/`.svg`, and for each
+//! `image_at_um` distance d a `section_<d>um.png` and (when `thin_section_um` > 0) a
+//! `thin_section_<d>um.png`. The columns are documented in the README ("Sections: ITZ profiles").
+
+use std::io::Write;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+
+use crate::error::Result;
+use crate::io::write_atomic;
+use crate::packing::Packing;
+use crate::pipeline::{RunContext, Stage};
+use crate::plot::{Chart, Series, line_chart};
+use crate::scene::{LoadedScene, Scene};
+use crate::section_image::{section_png, thin_section_png};
+use crate::stereology::{self, Profile, Quantity, Row, Settings};
+
+/// The axis normal to the interfaces.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum Axis {
+    #[default]
+    X,
+    Y,
+    Z,
+}
+
+impl Axis {
+    pub fn index(self) -> usize {
+        match self {
+            Axis::X => 0,
+            Axis::Y => 1,
+            Axis::Z => 2,
+        }
+    }
+}
+
+/// `[sections]`. Keys left out take the documented defaults; those that depend on the packing are
+/// resolved when the stage runs and recorded in manifest.json.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SectionsTable {
+    /// The axis normal to the two interfaces (box walls): "x", "y" or "z" (default "x").
+    #[serde(default)]
+    pub axis: Axis,
+    /// Distance between successive sections, µm (default 0.5).
+    #[serde(default = "default_spacing")]
+    pub spacing_um: f64,
+    /// Distance of the first section from the walls, in [0, spacing_um) (default spacing_um / 2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offset_um: Option<f64>,
+    /// Distance kept from the four walls parallel to the axis, µm (default: the largest sphere radius).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub side_margin_um: Option<f64>,
+    /// Sections at least this far from the interfaces are the bulk, µm (default L/4: the central half of
+    /// the box along the axis).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bulk_from_um: Option<f64>,
+    /// Size-fraction edges (diameters, µm, increasing; default: doubling from the smallest diameter of the
+    /// packing up to the largest).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fractions_um: Option<Vec<f64>>,
+    /// ITZ thickness: the normalised profile stays within ±this of 1 (default 0.05).
+    #[serde(default = "default_tolerance")]
+    pub itz_tolerance: f64,
+    /// ITZ thickness and the normalised plot use the profile pooled over a moving window of this many µm
+    /// (default 5; 0: single sections).
+    #[serde(default = "default_smoothing")]
+    pub itz_smoothing_um: f64,
+    /// Point counting: points per side of the square grid on each section (default 20: 400 points).
+    #[serde(default = "default_points")]
+    pub points_per_side: usize,
+    /// Line intercepts: test lines per in-plane direction on each section (default 10).
+    #[serde(default = "default_lines")]
+    pub lines_per_direction: usize,
+    /// Distances (µm from the first wall) of the section images (default: the smallest sphere diameter,
+    /// and the box centre).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub image_at_um: Option<Vec<f64>>,
+    /// Image pixels across the longer side of the box cross-section (default 1000).
+    #[serde(default = "default_px")]
+    pub image_px: u32,
+    /// Colour the particles of section images by size fraction (default true; false: dark grey).
+    #[serde(default = "default_true")]
+    pub colour_by_fraction: bool,
+    /// Thickness of the thin-section projections beside each section image, µm (default 10; 0: none).
+    #[serde(default = "default_thin")]
+    pub thin_section_um: f64,
+}
+
+fn default_spacing() -> f64 {
+    0.5
+}
+fn default_tolerance() -> f64 {
+    0.05
+}
+fn default_smoothing() -> f64 {
+    5.0
+}
+fn default_points() -> usize {
+    20
+}
+fn default_lines() -> usize {
+    10
+}
+fn default_px() -> u32 {
+    1000
+}
+fn default_true() -> bool {
+    true
+}
+fn default_thin() -> f64 {
+    10.0
+}
+
+fn finite_at_least(l: &LoadedScene, key: &str, v: f64, min: f64, strict: bool) -> Result<()> {
+    let ok = v.is_finite() && if strict { v > min } else { v >= min };
+    if ok {
+        Ok(())
+    } else {
+        let rel = if strict { ">" } else { "≥" };
+        Err(l.value_error(key, format!("must be a finite number {rel} {min}, got {v}")))
+    }
+}
+
+impl SectionsTable {
+    /// Checks what can be checked without the packing (the rest is checked when the stage runs).
+    pub fn validate(&self, l: &LoadedScene) -> Result<()> {
+        finite_at_least(l, "sections.spacing_um", self.spacing_um, 0.0, true)?;
+        if let Some(o) = self.offset_um
+            && !(o >= 0.0 && o < self.spacing_um)
+        {
+            return Err(l.value_error(
+                "sections.offset_um",
+                format!("must lie in [0, spacing_um = {}), got {o}", self.spacing_um),
+            ));
+        }
+        if let Some(m) = self.side_margin_um {
+            finite_at_least(l, "sections.side_margin_um", m, 0.0, false)?;
+        }
+        if let Some(b) = self.bulk_from_um {
+            finite_at_least(l, "sections.bulk_from_um", b, 0.0, false)?;
+        }
+        if let Some(e) = &self.fractions_um
+            && (e.len() < 2
+                || e.iter().any(|d| !(d.is_finite() && *d > 0.0))
+                || e.windows(2).any(|w| w[1] <= w[0]))
+        {
+            return Err(l.value_error(
+                "sections.fractions_um",
+                "needs at least two diameters > 0 in strictly increasing order, e.g. [1.9, 4, 8, 16, 32, 50]",
+            ));
+        }
+        if !(self.itz_tolerance > 0.0 && self.itz_tolerance < 1.0) {
+            return Err(l.value_error(
+                "sections.itz_tolerance",
+                format!("must lie in (0, 1), got {}", self.itz_tolerance),
+            ));
+        }
+        finite_at_least(
+            l,
+            "sections.itz_smoothing_um",
+            self.itz_smoothing_um,
+            0.0,
+            false,
+        )?;
+        if self.points_per_side == 0 {
+            return Err(l.value_error("sections.points_per_side", "must be at least 1"));
+        }
+        if self.lines_per_direction == 0 {
+            return Err(l.value_error("sections.lines_per_direction", "must be at least 1"));
+        }
+        for (i, d) in self.image_at_um.iter().flatten().enumerate() {
+            finite_at_least(l, &format!("sections.image_at_um[{i}]"), *d, 0.0, false)?;
+        }
+        if !(16..=8000).contains(&self.image_px) {
+            return Err(l.value_error(
+                "sections.image_px",
+                format!("must lie in 16..=8000, got {}", self.image_px),
+            ));
+        }
+        finite_at_least(
+            l,
+            "sections.thin_section_um",
+            self.thin_section_um,
+            0.0,
+            false,
+        )
+    }
+
+    /// The settings for `packing`, defaults resolved, checked against the packing (errors name the key).
+    pub fn settings(&self, l: &LoadedScene, packing: &Packing) -> Result<Settings> {
+        let axis = self.axis.index();
+        let (r_min, r_max) = radius_range(packing);
+        let length = packing.box_max[axis] - packing.box_min[axis];
+        let settings = Settings {
+            axis,
+            spacing_um: self.spacing_um,
+            offset_um: self.offset_um.unwrap_or(0.5 * self.spacing_um),
+            side_margin_um: self.side_margin_um.unwrap_or(r_max),
+            bulk_from_um: self.bulk_from_um.unwrap_or(0.25 * length),
+            fractions_um: self
+                .fractions_um
+                .clone()
+                .unwrap_or_else(|| stereology::doubling_fractions(2.0 * r_min, 2.0 * r_max)),
+            points_per_side: self.points_per_side,
+            lines_per_direction: self.lines_per_direction,
+            seed: l.seed(),
+        };
+        settings
+            .check(packing)
+            .map_err(|(key, message)| l.value_error(key, message))?;
+        for (i, d) in self.image_distances(packing).iter().enumerate() {
+            if *d > length {
+                return Err(l.value_error(
+                    &format!("sections.image_at_um[{i}]"),
+                    format!("{d} µm lies outside the box (length {length} µm along the axis)"),
+                ));
+            }
+        }
+        Ok(settings)
+    }
+
+    /// The image distances, defaults resolved.
+    pub fn image_distances(&self, packing: &Packing) -> Vec<f64> {
+        self.image_at_um.clone().unwrap_or_else(|| {
+            let axis = self.axis.index();
+            let half = 0.5 * (packing.box_max[axis] - packing.box_min[axis]);
+            vec![2.0 * radius_range(packing).0, half]
+        })
+    }
+}
+
+/// Smallest and largest sphere radius (0, 0 for an empty packing).
+fn radius_range(p: &Packing) -> (f64, f64) {
+    if p.spheres.is_empty() {
+        return (0.0, 0.0);
+    }
+    p.spheres
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), s| {
+            (lo.min(s.radius), hi.max(s.radius))
+        })
+}
+
+/// The sections stage.
+pub struct SectionsStage;
+
+impl Stage for SectionsStage {
+    fn name(&self) -> &'static str {
+        "sections"
+    }
+
+    fn wanted(&self, scene: &Scene) -> bool {
+        scene.sections.is_some()
+    }
+
+    fn run(&self, ctx: &mut RunContext) -> Result<Value> {
+        let table = ctx
+            .scene
+            .scene
+            .sections
+            .as_ref()
+            .expect("wanted only with a [sections] table");
+        let packing = ctx.packing();
+        let settings = table.settings(ctx.scene, packing)?;
+        let profile = stereology::analyse(packing, &settings)?;
+        let out = &ctx.out;
+        write_profile(&out.join("profile.csv"), &profile)?;
+        write_fractions(&out.join("profile_fractions.csv"), &profile)?;
+        let itz = profile.itz(table.itz_tolerance, table.itz_smoothing_um);
+        write_itz(&out.join("itz_thickness.csv"), &itz, table)?;
+        let mut files = vec![
+            "profile.csv".to_string(),
+            "profile_fractions.csv".into(),
+            "itz_thickness.csv".into(),
+        ];
+        files.extend(write_plots(out, &profile, table)?);
+        let edges = table
+            .colour_by_fraction
+            .then_some(settings.fractions_um.as_slice());
+        for d in table.image_distances(packing) {
+            let name = format!("section_{d}um.png");
+            section_png(
+                &out.join(&name),
+                packing,
+                &profile.frame,
+                d,
+                table.image_px,
+                edges,
+            )?;
+            files.push(name);
+            if table.thin_section_um > 0.0 {
+                let name = format!("thin_section_{d}um.png");
+                thin_section_png(
+                    &out.join(&name),
+                    packing,
+                    &profile.frame,
+                    d,
+                    table.thin_section_um,
+                    table.image_px,
+                )?;
+                files.push(name);
+            }
+        }
+        for t in &itz {
+            match t.thickness_um {
+                Some(v) => tracing::info!("ITZ thickness ({}): {v} µm", t.quantity),
+                None => {
+                    tracing::info!("ITZ thickness ({}): not settled within the box", t.quantity)
+                }
+            }
+        }
+        let f = &profile.frame;
+        let bulk = &profile.bulk;
+        let axis = ["x", "y", "z"][settings.axis];
+        Ok(json!({
+            "axis": axis,
+            "spacing_um": settings.spacing_um,
+            "offset_um": settings.offset_um,
+            "side_margin_um": settings.side_margin_um,
+            "window_um": [[f.u0, f.u0 + f.width], [f.v0, f.v0 + f.height]],
+            "bulk_from_um": settings.bulk_from_um,
+            "bulk_rows": profile.bulk_rows,
+            "fractions_um": settings.fractions_um,
+            "rows": profile.rows.len(),
+            "planes": profile.rows.iter().map(|r| r.planes).sum::<u32>(),
+            "bulk": {
+                "area_fraction": bulk.area_fraction(),
+                "surface_density": bulk.surface_density(),
+                "mean_free_path_um": bulk.mean_free_path(),
+                "bond_capacity": bulk.bond_capacity(),
+                "slab_volume_fraction": bulk.slab_volume_fraction(),
+                "slab_surface_density": bulk.slab_surface_density(),
+                "point_fraction": bulk.point_fraction(),
+                "intercept_density": bulk.intercept_density(),
+            },
+            "sampling_rms_error": sampling_errors(&profile),
+            "itz_tolerance": table.itz_tolerance,
+            "itz_smoothing_um": table.itz_smoothing_um,
+            "itz_thickness_um": itz.iter().map(|t| (t.quantity.clone(), json!(t.thickness_um))).collect::<serde_json::Map<_, _>>(),
+            "files": files,
+        }))
+    }
+}
+
+/// RMS differences over the rows between the sampled and the exact estimates: point fraction − A_A and
+/// (π/2)·P_L / L_A − 1.
+fn sampling_errors(p: &Profile) -> Value {
+    let rms = |pairs: Vec<f64>| {
+        (!pairs.is_empty())
+            .then(|| (pairs.iter().map(|x| x * x).sum::<f64>() / pairs.len() as f64).sqrt())
+    };
+    let points = p
+        .rows
+        .iter()
+        .filter_map(|r| Some(r.point_fraction()? - r.area_fraction()?))
+        .collect();
+    let lines = p
+        .rows
+        .iter()
+        .filter_map(|r| {
+            let la = r.perimeter_density().filter(|l| *l > 0.0)?;
+            Some(std::f64::consts::FRAC_PI_2 * r.intercept_density()? / la - 1.0)
+        })
+        .collect();
+    json!({"point_fraction": rms(points), "perimeter_density_relative": rms(lines)})
+}
+
+/// A number for a CSV cell: shortest round-trip form; empty when undefined.
+fn cell(v: Option<f64>) -> String {
+    v.filter(|x| x.is_finite())
+        .map(|x| x.to_string())
+        .unwrap_or_default()
+}
+
+fn write_profile(path: &Path, p: &Profile) -> Result<()> {
+    let section = [
+        Quantity::AreaFraction,
+        Quantity::PerimeterDensity,
+        Quantity::SurfaceDensity,
+        Quantity::MeanFreePath,
+        Quantity::BondCapacity,
+    ];
+    let slab = [
+        Quantity::SlabVolumeFraction,
+        Quantity::SlabSurfaceDensity,
+        Quantity::SlabMeanFreePath,
+    ];
+    let mut header = vec![
+        "distance_um".to_string(),
+        "planes".into(),
+        "particle_sections".into(),
+    ];
+    header.extend(section.iter().map(|q| q.name(&p.fractions)));
+    header.extend(section.iter().map(|q| q.norm_name(&p.fractions)));
+    header.extend(["slab_from_um".into(), "slab_to_um".into()]);
+    header.extend(slab.iter().map(|q| q.name(&p.fractions)));
+    header.extend(slab.iter().map(|q| q.norm_name(&p.fractions)));
+    header.extend(
+        [
+            "surface_density_ratio",
+            "points",
+            "point_fraction",
+            "line_length_um",
+            "intercepts",
+            "intercept_density",
+            "lineal_fraction",
+            "mean_free_path_sampled_um",
+        ]
+        .map(String::from),
+    );
+    write_atomic(path, |w| {
+        writeln!(w, "{}", header.join(","))?;
+        for r in &p.rows {
+            let mut cells = vec![
+                r.distance_um.to_string(),
+                r.planes.to_string(),
+                r.particle_sections.to_string(),
+            ];
+            cells.extend(section.iter().map(|q| cell(q.of(r))));
+            cells.extend(section.iter().map(|q| cell(p.normalised(*q, r))));
+            cells.extend([r.slab_from_um.to_string(), r.slab_to_um.to_string()]);
+            cells.extend(slab.iter().map(|q| cell(q.of(r))));
+            cells.extend(slab.iter().map(|q| cell(p.normalised(*q, r))));
+            cells.extend([
+                cell(r.surface_density_ratio()),
+                r.points.to_string(),
+                cell(r.point_fraction()),
+                r.line_length_um.to_string(),
+                r.intercepts.to_string(),
+                cell(r.intercept_density()),
+                cell(r.lineal_fraction()),
+                cell(r.mean_free_path_sampled()),
+            ]);
+            writeln!(w, "{}", cells.join(","))?;
+        }
+        Ok(())
+    })
+}
+
+fn write_fractions(path: &Path, p: &Profile) -> Result<()> {
+    write_atomic(path, |w| {
+        writeln!(
+            w,
+            "distance_um,d_from_um,d_to_um,particle_sections,area_fraction,area_fraction_norm,slab_volume_fraction"
+        )?;
+        for r in &p.rows {
+            for (k, (a, b)) in p.fractions.iter().enumerate() {
+                writeln!(
+                    w,
+                    "{},{a},{b},{},{},{},{}",
+                    r.distance_um,
+                    r.fractions[k].particle_sections,
+                    cell(r.fraction_area(k)),
+                    cell(p.normalised(Quantity::Fraction(k), r)),
+                    cell(r.fraction_slab_volume(k)),
+                )?;
+            }
+        }
+        Ok(())
+    })
+}
+
+fn write_itz(path: &Path, itz: &[stereology::ItzThickness], t: &SectionsTable) -> Result<()> {
+    write_atomic(path, |w| {
+        writeln!(
+            w,
+            "quantity,thickness_um,tolerance,smoothing_um,bulk_value,status"
+        )?;
+        for row in itz {
+            let status = if row.thickness_um.is_some() {
+                "settled"
+            } else {
+                "not settled within the box"
+            };
+            writeln!(
+                w,
+                "{},{},{},{},{},{status}",
+                row.quantity,
+                cell(row.thickness_um),
+                t.itz_tolerance,
+                t.itz_smoothing_um,
+                cell(row.bulk_value),
+            )?;
+        }
+        Ok(())
+    })
+}
+
+const DISTANCE: &str = "distance to the interface (µm)";
+
+fn series(label: &str, rows: &[Row], f: impl Fn(&Row) -> Option<f64>) -> Series {
+    Series {
+        label: label.into(),
+        points: rows
+            .iter()
+            .filter_map(|r| Some((r.distance_um, f(r)?)))
+            .filter(|p| p.1.is_finite())
+            .collect(),
+        band: Vec::new(),
+    }
+}
+
+/// A y range from 0 to `cap` × the bulk value, when the bulk value is known and positive.
+fn capped(bulk: Option<f64>, cap: f64) -> Option<(f64, f64)> {
+    bulk.filter(|b| *b > 0.0).map(|b| (0.0, cap * b))
+}
+
+/// Writes the profile plots (PNG and SVG); returns their file names.
+fn write_plots(out: &Path, p: &Profile, t: &SectionsTable) -> Result<Vec<String>> {
+    let rows = &p.rows;
+    let smooth = p.smoothed(t.itz_smoothing_um);
+    let mut charts = vec![
+        (
+            "profile_volume_fraction",
+            Chart {
+                title: "Volume fraction of particles (dashed: bulk)".into(),
+                x_label: DISTANCE.into(),
+                y_label: "volume fraction".into(),
+                series: vec![
+                    series(
+                        "V_V of the slab, exact 3-D",
+                        rows,
+                        Row::slab_volume_fraction,
+                    ),
+                    series("P_P, point count", rows, Row::point_fraction),
+                    series("A_A, exact on each section", rows, Row::area_fraction),
+                ],
+                reference_y: p.bulk.area_fraction(),
+                y_range: None,
+            },
+        ),
+        (
+            "profile_mean_free_path",
+            Chart {
+                title: "Mean free path λ = 4(1 − V_V)/S_V (dashed: bulk)".into(),
+                x_label: DISTANCE.into(),
+                y_label: "mean free path λ (µm)".into(),
+                series: vec![
+                    series("sections: A_A, (4/π) L_A", rows, Row::mean_free_path),
+                    series("slab, exact 3-D", rows, Row::slab_mean_free_path),
+                    series(
+                        "point count and intercepts",
+                        rows,
+                        Row::mean_free_path_sampled,
+                    ),
+                ],
+                reference_y: p.bulk.mean_free_path(),
+                y_range: capped(p.bulk.mean_free_path(), 4.0),
+            },
+        ),
+        (
+            "profile_bond_capacity",
+            Chart {
+                title: "Global bond capacity ∝ λ⁻³ (dashed: bulk)".into(),
+                x_label: DISTANCE.into(),
+                y_label: "bond capacity λ⁻³ (µm⁻³)".into(),
+                series: vec![
+                    series("sections", rows, Row::bond_capacity),
+                    series("slab, exact 3-D", rows, |r| {
+                        stereology::bond_capacity(
+                            r.slab_volume_fraction()?,
+                            r.slab_surface_density()?,
+                        )
+                    }),
+                ],
+                reference_y: p.bulk.bond_capacity(),
+                y_range: capped(p.bulk.bond_capacity(), 4.0),
+            },
+        ),
+        (
+            "profile_surface_density",
+            Chart {
+                title: "Surface density: parallel sections against the 3-D truth".into(),
+                x_label: DISTANCE.into(),
+                y_label: "surface density S_V (1/µm)".into(),
+                series: vec![
+                    series("(4/π) L_A on sections", rows, Row::surface_density),
+                    series(
+                        "true S_V of the slab (2πrh)",
+                        rows,
+                        Row::slab_surface_density,
+                    ),
+                ],
+                reference_y: None,
+                y_range: None,
+            },
+        ),
+        (
+            "profile_fractions",
+            Chart {
+                title: "Area fraction of each size fraction alone".into(),
+                x_label: DISTANCE.into(),
+                y_label: "area fraction A_A".into(),
+                series: (0..p.fractions.len())
+                    .map(|k| {
+                        let (a, b) = p.fractions[k];
+                        series(&format!("d {a}–{b} µm"), rows, move |r| {
+                            r.fraction_area(k)
+                        })
+                    })
+                    .collect(),
+                reference_y: None,
+                y_range: None,
+            },
+        ),
+    ];
+    let norm = |q: Quantity, label: &str| series(label, &smooth, move |r| p.normalised(q, r));
+    charts.push((
+        "profile_normalised",
+        Chart {
+            title: format!(
+                "Normalised by bulk (pooled over {} µm; ITZ where outside 1 ± {})",
+                t.itz_smoothing_um, t.itz_tolerance
+            ),
+            x_label: DISTANCE.into(),
+            y_label: "value / bulk value".into(),
+            series: vec![
+                norm(Quantity::AreaFraction, "area fraction"),
+                norm(Quantity::SurfaceDensity, "surface density"),
+                norm(Quantity::MeanFreePath, "mean free path"),
+                norm(Quantity::BondCapacity, "bond capacity"),
+            ],
+            reference_y: Some(1.0),
+            y_range: Some((0.0, 2.5)),
+        },
+    ));
+    let mut files = Vec::new();
+    for (name, chart) in charts {
+        let png = format!("{name}.png");
+        let svg = format!("{name}.svg");
+        line_chart(&chart, &out.join(&png), Some(&out.join(&svg)))?;
+        files.extend([png, svg]);
+    }
+    Ok(files)
+}

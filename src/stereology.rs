@@ -1,0 +1,1502 @@
+//! Stereology on serial sections parallel to the interface: the ITZ profiles of a packing.
+//!
+//! The interfaces are the two box walls normal to the section axis. Planes parallel to them are placed at
+//! folded distances d_j = offset + j·h from each wall (h the spacing), j = 0, 1, … while d_j ≤ L/2 (L the
+//! box length along the axis); the two planes at the same folded distance (one from each wall, one plane
+//! when d_j = L/2) make one profile row. Each plane is measured in a window that keeps `side_margin` away
+//! from the four other walls. Everything is computed exactly from the spheres, never from pixels (seed
+//! paper, section 3.4):
+//!
+//! * A plane at distance δ from a sphere's centre cuts it in a circle of radius ρ = √(r² − δ²).
+//! * The particle phase on a plane is the union of its circles clipped to the window. Its area and
+//!   perimeter are exact: the perimeter is the sum of the circle arcs that lie inside the window and inside
+//!   no other circle; the area follows from Green's theorem, A = ½∮(u dv − v du), over those arcs and the
+//!   window edges covered by circles. Overlapping spheres (hydration shells, Boolean models) are therefore
+//!   measured as a union, not counted twice.
+//! * A_A (area fraction) is the unbiased estimator of V_V; L_A is the perimeter per unit area (µm/µm²);
+//!   S_V = (4/π)·L_A (1/µm); the mean free path λ = 4(1 − V_V)/S_V (µm), estimated with A_A for V_V; the
+//!   paper's "global bond capacity" is λ⁻³ (µm⁻³), written as (S_V / (4(1 − V_V)))³, which is 0 on an empty
+//!   section (λ = ∞) and undefined only on a section that particles cover entirely.
+//!
+//! Exactly in 3-D, each row also has the slab of thickness h centred on its planes, [d − h/2, d + h/2]
+//! clipped to [0, L/2], on both sides of the box (within the same window): the solid volume inside it, by
+//! the sphere–slab integral V = π[r²t − t³/3] between the clipped offsets t of the slab faces from the
+//! centre, and the sphere surface inside it, 2πr·Δt (a sphere's surface between two parallel planes is
+//! proportional to their distance, Archimedes). A sphere that crosses the window's lateral boundary is
+//! integrated over its clipped sections instead (Gauss–Legendre on pieces split where the clipping changes,
+//! accurate to rounding). The slab sums count each sphere whole, so they are exact for non-overlapping
+//! spheres (the packer's output) and count overlapped volume and covered surface twice where spheres
+//! overlap; the section columns are exact in both cases.
+//!
+//! The parallel-section estimate S_V = (4/π)L_A assumes isotropy. Within about one particle radius of a
+//! wall sections parallel to it are not isotropic samples (no sphere centre lies closer to the wall than
+//! its radius, so a plane there cuts spheres only below their equators, never at uniformly distributed
+//! heights), so (4/π)L_A differs from the true slab surface density there: for a Boolean
+//! model next to a wall it is 37 % of the truth at z = 0.1 R, 63 % at 0.3 R and 100 % only from z ≈ R on
+//! (exact-cases.md). The ratio is reported (`surface_density_ratio`).
+//!
+//! Experimental sampling is simulated on the same planes: a square grid of points (point fraction P_P) and
+//! test lines along both in-plane axes (intercept density P_L, boundary crossings per µm of line; lineal
+//! fraction L_L), each placed with a uniformly random offset per plane drawn from the seed (so the
+//! estimators are unbiased); S_V = 2·P_L and λ = 2(1 − P_P)/P_L.
+//!
+//! The bulk is the rows at distances ≥ `bulk_from` (default L/4: the central half of the box along the
+//! axis); bulk values pool those rows (sums of areas, perimeters, volumes, then the same formulas), and the
+//! `*_norm` quantities are row value / bulk value. The ITZ thickness of a quantity is the smallest row
+//! distance from which on the normalised profile (pooled over a moving window of `itz_smoothing` µm) stays
+//! within ±tolerance of 1.
+//!
+//! Work is O(N + number of sphere–plane cuts): spheres are bucketed by the slabs they cross; rows run in
+//! parallel and each sums in sphere order, so results do not depend on the thread count. Lengths in µm.
+
+use std::f64::consts::PI;
+use std::sync::OnceLock;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::grid::CellGrid;
+use crate::packing::Packing;
+
+/// Resolved settings of a sectioning (every default filled in).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    /// The axis normal to the interfaces: 0 = x, 1 = y, 2 = z.
+    pub axis: usize,
+    /// Distance between successive sections, h (µm).
+    pub spacing_um: f64,
+    /// Folded distance of the first section from the walls, in [0, h) (µm).
+    pub offset_um: f64,
+    /// Distance kept from the four walls parallel to the axis (µm).
+    pub side_margin_um: f64,
+    /// Rows at folded distances ≥ this are the bulk (µm).
+    pub bulk_from_um: f64,
+    /// Size-fraction edges (diameters, µm, increasing); fraction k holds d_k ≤ d < d_{k+1}, the last one
+    /// including its upper edge.
+    pub fractions_um: Vec<f64>,
+    /// Points per side of the square point-counting grid on each plane.
+    pub points_per_side: usize,
+    /// Test lines per in-plane direction on each plane.
+    pub lines_per_direction: usize,
+    /// Seed of the random grid offsets.
+    pub seed: u64,
+}
+
+impl Settings {
+    /// Checks the settings against the packing; on failure returns the scene key at fault and why.
+    pub fn check(&self, packing: &Packing) -> std::result::Result<(), (&'static str, String)> {
+        let frame = Frame::new(packing, self.axis, self.side_margin_um);
+        if self.axis > 2 {
+            return Err(("sections.axis", "must be x, y or z".into()));
+        }
+        if !(self.spacing_um.is_finite() && self.spacing_um > 0.0) {
+            return Err(("sections.spacing_um", "must be a finite number > 0".into()));
+        }
+        if !(self.offset_um >= 0.0 && self.offset_um < self.spacing_um) {
+            return Err((
+                "sections.offset_um",
+                format!(
+                    "must lie in [0, spacing_um = {}), got {}",
+                    self.spacing_um, self.offset_um
+                ),
+            ));
+        }
+        if self.offset_um > frame.half {
+            return Err((
+                "sections.offset_um",
+                format!(
+                    "the first section must lie within half the box length ({} µm)",
+                    frame.half
+                ),
+            ));
+        }
+        if !(self.side_margin_um >= 0.0 && frame.width > 0.0 && frame.height > 0.0) {
+            return Err((
+                "sections.side_margin_um",
+                format!(
+                    "must be ≥ 0 and leave a window: the box is {:.3} × {:.3} µm across the axis, got {}",
+                    frame.width + 2.0 * self.side_margin_um,
+                    frame.height + 2.0 * self.side_margin_um,
+                    self.side_margin_um
+                ),
+            ));
+        }
+        let last = self.offset_um + (frame.rows(self) - 1) as f64 * self.spacing_um;
+        if !(self.bulk_from_um >= 0.0 && self.bulk_from_um <= last) {
+            return Err((
+                "sections.bulk_from_um",
+                format!(
+                    "must lie in [0, {last}] (the last section's distance), got {}",
+                    self.bulk_from_um
+                ),
+            ));
+        }
+        let e = &self.fractions_um;
+        if e.len() < 2
+            || e.iter().any(|d| !(d.is_finite() && *d > 0.0))
+            || e.windows(2).any(|w| w[1] < w[0])
+        {
+            return Err((
+                "sections.fractions_um",
+                "needs at least two finite diameters > 0, in increasing order".into(),
+            ));
+        }
+        if self.points_per_side == 0 || self.lines_per_direction == 0 {
+            return Err((
+                "sections.points_per_side",
+                "points_per_side and lines_per_direction must be at least 1".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Size-fraction bounds (d_lo, d_hi), µm.
+    pub fn fraction_bounds(&self) -> Vec<(f64, f64)> {
+        self.fractions_um.windows(2).map(|w| (w[0], w[1])).collect()
+    }
+}
+
+/// Doubling size-fraction edges d_min·2^k up to d_max (the seed's Fig. 3 steps the size by a factor 2).
+pub fn doubling_fractions(d_min: f64, d_max: f64) -> Vec<f64> {
+    let mut edges = vec![d_min];
+    let mut d = d_min * 2.0;
+    while d < d_max * (1.0 - 1e-9) {
+        edges.push(d);
+        d *= 2.0;
+    }
+    edges.push(d_max);
+    edges
+}
+
+/// Where the sections are: the axis, the walls and the measuring window (µm).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Frame {
+    pub axis: usize,
+    /// The in-plane axes (u, v), in cyclic order after the axis.
+    pub p: usize,
+    pub q: usize,
+    /// The two walls along the axis.
+    pub lo: f64,
+    pub hi: f64,
+    /// Half the box length along the axis (the largest folded distance).
+    pub half: f64,
+    /// The window's lower corner (u0, v0) and size.
+    pub u0: f64,
+    pub v0: f64,
+    pub width: f64,
+    pub height: f64,
+}
+
+impl Frame {
+    pub fn new(packing: &Packing, axis: usize, margin: f64) -> Frame {
+        let axis = axis.min(2);
+        let (p, q) = ((axis + 1) % 3, (axis + 2) % 3);
+        let (lo, hi) = (packing.box_min[axis], packing.box_max[axis]);
+        Frame {
+            axis,
+            p,
+            q,
+            lo,
+            hi,
+            half: 0.5 * (hi - lo),
+            u0: packing.box_min[p] + margin,
+            v0: packing.box_min[q] + margin,
+            width: packing.box_max[p] - packing.box_min[p] - 2.0 * margin,
+            height: packing.box_max[q] - packing.box_min[q] - 2.0 * margin,
+        }
+    }
+
+    /// Number of rows: d_j = offset + j·h ≤ L/2.
+    fn rows(&self, s: &Settings) -> usize {
+        ((self.half - s.offset_um) / s.spacing_um * (1.0 + 1e-12) + 1e-9)
+            .floor()
+            .max(-1.0) as usize
+            + 1
+    }
+
+    /// Whether the second wall's plane at folded distance d coincides with the first's (d = L/2).
+    fn single_plane(&self, d: f64) -> bool {
+        (self.half - d).abs() <= 1e-9 * self.half.max(1.0)
+    }
+
+    /// The window area (µm²).
+    pub fn window_area(&self) -> f64 {
+        self.width * self.height
+    }
+}
+
+/// Additive measurements of one row (or of several pooled rows). Areas µm², lengths µm, volumes µm³.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Row {
+    /// Folded distance to the nearest interface (µm).
+    pub distance_um: f64,
+    /// Planes measured (1 or 2 for a row).
+    pub planes: u32,
+    /// Circles (particle sections) meeting the window.
+    pub particle_sections: u64,
+    pub window_area_um2: f64,
+    /// Area of the union of the circles inside the window.
+    pub area_um2: f64,
+    /// Perimeter of that union inside the window.
+    pub perimeter_um: f64,
+    /// The slab (folded distances) around the row.
+    pub slab_from_um: f64,
+    pub slab_to_um: f64,
+    /// Volume of the slab (both sides of the box) inside the window.
+    pub slab_volume_um3: f64,
+    /// Sphere volume inside it.
+    pub slab_solid_um3: f64,
+    /// Sphere surface inside it.
+    pub slab_surface_um2: f64,
+    /// Point counting: points and hits.
+    pub points: u64,
+    pub point_hits: u64,
+    /// Line intercepts: total test line length, boundary crossings, covered length.
+    pub line_length_um: f64,
+    pub intercepts: u64,
+    pub line_covered_um: f64,
+    /// Per size fraction: (particle sections, union area of that fraction alone, slab solid volume).
+    pub fractions: Vec<FractionRow>,
+}
+
+/// One size fraction's share of a row.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FractionRow {
+    pub particle_sections: u64,
+    pub area_um2: f64,
+    pub slab_solid_um3: f64,
+}
+
+fn ratio(a: f64, b: f64) -> Option<f64> {
+    (b > 0.0).then(|| a / b)
+}
+
+/// λ = 4(1 − V_V)/S_V; None when S_V = 0 (an empty section, λ = ∞, or a fully covered one).
+pub fn mean_free_path(vv: f64, sv: f64) -> Option<f64> {
+    (sv > 0.0).then(|| 4.0 * (1.0 - vv).max(0.0) / sv)
+}
+
+/// Bond capacity λ⁻³ = (S_V / (4(1 − V_V)))³ (µm⁻³): 0 when nothing is cut; None when V_V = 1.
+pub fn bond_capacity(vv: f64, sv: f64) -> Option<f64> {
+    (vv < 1.0).then(|| (sv / (4.0 * (1.0 - vv))).powi(3))
+}
+
+impl Row {
+    /// A_A.
+    pub fn area_fraction(&self) -> Option<f64> {
+        ratio(self.area_um2, self.window_area_um2)
+    }
+    /// L_A (µm/µm²).
+    pub fn perimeter_density(&self) -> Option<f64> {
+        ratio(self.perimeter_um, self.window_area_um2)
+    }
+    /// S_V = (4/π) L_A (1/µm).
+    pub fn surface_density(&self) -> Option<f64> {
+        self.perimeter_density().map(|l| 4.0 / PI * l)
+    }
+    /// λ from A_A and (4/π) L_A (µm).
+    pub fn mean_free_path(&self) -> Option<f64> {
+        mean_free_path(self.area_fraction()?, self.surface_density()?)
+    }
+    /// λ⁻³ from the section (µm⁻³).
+    pub fn bond_capacity(&self) -> Option<f64> {
+        bond_capacity(self.area_fraction()?, self.surface_density()?)
+    }
+    pub fn slab_volume_fraction(&self) -> Option<f64> {
+        ratio(self.slab_solid_um3, self.slab_volume_um3)
+    }
+    /// True S_V of the slab (1/µm).
+    pub fn slab_surface_density(&self) -> Option<f64> {
+        ratio(self.slab_surface_um2, self.slab_volume_um3)
+    }
+    pub fn slab_mean_free_path(&self) -> Option<f64> {
+        mean_free_path(self.slab_volume_fraction()?, self.slab_surface_density()?)
+    }
+    /// (4/π) L_A over the slab's true S_V: 1 where parallel sections are unbiased.
+    pub fn surface_density_ratio(&self) -> Option<f64> {
+        ratio(self.surface_density()?, self.slab_surface_density()?)
+    }
+    pub fn point_fraction(&self) -> Option<f64> {
+        ratio(self.point_hits as f64, self.points as f64)
+    }
+    /// P_L, boundary crossings per µm of test line.
+    pub fn intercept_density(&self) -> Option<f64> {
+        ratio(self.intercepts as f64, self.line_length_um)
+    }
+    pub fn lineal_fraction(&self) -> Option<f64> {
+        ratio(self.line_covered_um, self.line_length_um)
+    }
+    /// λ = 2(1 − P_P)/P_L from the sampled estimates.
+    pub fn mean_free_path_sampled(&self) -> Option<f64> {
+        mean_free_path(self.point_fraction()?, 2.0 * self.intercept_density()?)
+    }
+    /// Area fraction of size fraction k alone.
+    pub fn fraction_area(&self, k: usize) -> Option<f64> {
+        ratio(self.fractions.get(k)?.area_um2, self.window_area_um2)
+    }
+    pub fn fraction_slab_volume(&self, k: usize) -> Option<f64> {
+        ratio(self.fractions.get(k)?.slab_solid_um3, self.slab_volume_um3)
+    }
+
+    /// Adds another row's measurements (pooling; the distance and slab bounds are kept).
+    pub fn add(&mut self, o: &Row) {
+        self.planes += o.planes;
+        self.particle_sections += o.particle_sections;
+        self.window_area_um2 += o.window_area_um2;
+        self.area_um2 += o.area_um2;
+        self.perimeter_um += o.perimeter_um;
+        self.slab_volume_um3 += o.slab_volume_um3;
+        self.slab_solid_um3 += o.slab_solid_um3;
+        self.slab_surface_um2 += o.slab_surface_um2;
+        self.points += o.points;
+        self.point_hits += o.point_hits;
+        self.line_length_um += o.line_length_um;
+        self.intercepts += o.intercepts;
+        self.line_covered_um += o.line_covered_um;
+        if self.fractions.len() < o.fractions.len() {
+            self.fractions
+                .resize(o.fractions.len(), FractionRow::default());
+        }
+        for (a, b) in self.fractions.iter_mut().zip(&o.fractions) {
+            a.particle_sections += b.particle_sections;
+            a.area_um2 += b.area_um2;
+            a.slab_solid_um3 += b.slab_solid_um3;
+        }
+    }
+}
+
+/// A profile quantity: how it is named in the output files and computed from a row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quantity {
+    AreaFraction,
+    PerimeterDensity,
+    SurfaceDensity,
+    MeanFreePath,
+    BondCapacity,
+    SlabVolumeFraction,
+    SlabSurfaceDensity,
+    SlabMeanFreePath,
+    /// Area fraction of size fraction k alone.
+    Fraction(usize),
+}
+
+impl Quantity {
+    /// The section and slab quantities (not the per-fraction ones).
+    pub const MAIN: [Quantity; 8] = [
+        Quantity::AreaFraction,
+        Quantity::PerimeterDensity,
+        Quantity::SurfaceDensity,
+        Quantity::MeanFreePath,
+        Quantity::BondCapacity,
+        Quantity::SlabVolumeFraction,
+        Quantity::SlabSurfaceDensity,
+        Quantity::SlabMeanFreePath,
+    ];
+
+    /// Column name in profile.csv (for a fraction: `fraction_<lo>-<hi>um`).
+    pub fn name(self, fractions: &[(f64, f64)]) -> String {
+        match self {
+            Quantity::AreaFraction => "area_fraction".into(),
+            Quantity::PerimeterDensity => "perimeter_density".into(),
+            Quantity::SurfaceDensity => "surface_density".into(),
+            Quantity::MeanFreePath => "mean_free_path_um".into(),
+            Quantity::BondCapacity => "bond_capacity".into(),
+            Quantity::SlabVolumeFraction => "slab_volume_fraction".into(),
+            Quantity::SlabSurfaceDensity => "slab_surface_density".into(),
+            Quantity::SlabMeanFreePath => "slab_mean_free_path_um".into(),
+            Quantity::Fraction(k) => {
+                let (a, b) = fractions.get(k).copied().unwrap_or((f64::NAN, f64::NAN));
+                format!("fraction_{a}-{b}um")
+            }
+        }
+    }
+
+    /// Name of the normalised column (`*_norm`, with the `_um` unit suffix dropped: it is dimensionless).
+    pub fn norm_name(self, fractions: &[(f64, f64)]) -> String {
+        let n = self.name(fractions);
+        format!("{}_norm", n.strip_suffix("_um").unwrap_or(&n))
+    }
+
+    pub fn of(self, row: &Row) -> Option<f64> {
+        match self {
+            Quantity::AreaFraction => row.area_fraction(),
+            Quantity::PerimeterDensity => row.perimeter_density(),
+            Quantity::SurfaceDensity => row.surface_density(),
+            Quantity::MeanFreePath => row.mean_free_path(),
+            Quantity::BondCapacity => row.bond_capacity(),
+            Quantity::SlabVolumeFraction => row.slab_volume_fraction(),
+            Quantity::SlabSurfaceDensity => row.slab_surface_density(),
+            Quantity::SlabMeanFreePath => row.slab_mean_free_path(),
+            Quantity::Fraction(k) => row.fraction_area(k),
+        }
+    }
+}
+
+/// The result of sectioning a packing.
+#[derive(Debug, Clone)]
+pub struct Profile {
+    pub settings: Settings,
+    pub frame: Frame,
+    /// Size-fraction bounds (d_lo, d_hi), µm.
+    pub fractions: Vec<(f64, f64)>,
+    pub rows: Vec<Row>,
+    /// The bulk rows pooled.
+    pub bulk: Row,
+    /// How many rows the bulk pools.
+    pub bulk_rows: usize,
+}
+
+/// The ITZ thickness of one quantity.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ItzThickness {
+    pub quantity: String,
+    /// None when the normalised profile does not settle within the box.
+    pub thickness_um: Option<f64>,
+    pub bulk_value: Option<f64>,
+}
+
+impl Profile {
+    /// Value / bulk value of `q` in `row`.
+    pub fn normalised(&self, q: Quantity, row: &Row) -> Option<f64> {
+        let b = q.of(&self.bulk)?;
+        (b != 0.0).then_some(q.of(row)? / b)
+    }
+
+    /// Rows pooled over a moving window of `width` µm (|d_k − d_j| ≤ width/2), keeping each row's distance.
+    pub fn smoothed(&self, width: f64) -> Vec<Row> {
+        let rows = &self.rows;
+        let reach = 0.5 * width.max(0.0) * (1.0 + 1e-12);
+        rows.iter()
+            .map(|r| {
+                let mut s = Row {
+                    distance_um: r.distance_um,
+                    slab_from_um: r.slab_from_um,
+                    slab_to_um: r.slab_to_um,
+                    ..Row::default()
+                };
+                for o in rows
+                    .iter()
+                    .filter(|o| (o.distance_um - r.distance_um).abs() <= reach)
+                {
+                    s.add(o);
+                }
+                s
+            })
+            .collect()
+    }
+
+    /// The quantities whose ITZ thickness is reported: the main ones but perimeter density (its
+    /// normalised profile equals that of the surface density), then each size fraction.
+    pub fn itz_quantities(&self) -> Vec<Quantity> {
+        Quantity::MAIN
+            .into_iter()
+            .filter(|q| *q != Quantity::PerimeterDensity)
+            .chain((0..self.fractions.len()).map(Quantity::Fraction))
+            .collect()
+    }
+
+    /// ITZ thickness of each of [`Profile::itz_quantities`] (the profiles pooled over `smoothing_um`), and
+    /// last a `size_grading` row: the largest of the size fractions' thicknesses (None if any never settles).
+    pub fn itz(&self, tolerance: f64, smoothing_um: f64) -> Vec<ItzThickness> {
+        let rows = self.smoothed(smoothing_um);
+        let distances: Vec<f64> = rows.iter().map(|r| r.distance_um).collect();
+        let mut out: Vec<ItzThickness> = self
+            .itz_quantities()
+            .into_iter()
+            .map(|q| {
+                let norm: Vec<Option<f64>> = rows.iter().map(|r| self.normalised(q, r)).collect();
+                ItzThickness {
+                    quantity: q.name(&self.fractions),
+                    thickness_um: settling_distance(&distances, &norm, tolerance),
+                    bulk_value: q.of(&self.bulk),
+                }
+            })
+            .collect();
+        let fractions: Vec<Option<f64>> = out
+            .iter()
+            .filter(|t| t.quantity.starts_with("fraction_"))
+            .map(|t| t.thickness_um)
+            .collect();
+        if !fractions.is_empty() {
+            out.push(ItzThickness {
+                quantity: "size_grading".into(),
+                thickness_um: fractions
+                    .iter()
+                    .try_fold(0.0f64, |m, t| t.map(|t| m.max(t))),
+                bulk_value: None,
+            });
+        }
+        out
+    }
+}
+
+/// The smallest distance d_j from which on every normalised value is defined and within ±tolerance of 1;
+/// None when the last one is not.
+pub fn settling_distance(
+    distances: &[f64],
+    normalised: &[Option<f64>],
+    tolerance: f64,
+) -> Option<f64> {
+    let mut first = None;
+    for (d, v) in distances.iter().zip(normalised).rev() {
+        match v {
+            Some(v) if (v - 1.0).abs() <= tolerance => first = Some(*d),
+            _ => break,
+        }
+    }
+    first
+}
+
+/// Sections a packing: every row's exact section, slab and sampled measurements, and the bulk.
+pub fn analyse(packing: &Packing, settings: &Settings) -> Result<Profile> {
+    settings
+        .check(packing)
+        .map_err(|(key, message)| Error::Run {
+            stage: "sections",
+            message: format!("{key}: {message}"),
+        })?;
+    let frame = Frame::new(packing, settings.axis, settings.side_margin_um);
+    let data = Spheres::new(packing, &frame, settings);
+    let n_rows = frame.rows(settings);
+    let h = settings.spacing_um;
+    // Bucket the spheres by the slabs they meet: unit 2j + side (side 0: first wall, 1: second wall).
+    let slab = |j: usize| {
+        let d = settings.offset_um + j as f64 * h;
+        (d, (d - 0.5 * h).max(0.0), (d + 0.5 * h).min(frame.half))
+    };
+    let span = |z1: f64, z2: f64| -> Option<(usize, usize)> {
+        // Rows whose slab [d − h/2, d + h/2] meets the folded interval [z1, z2].
+        let z2 = z2.min(frame.half);
+        if z2 < 0.0 || z1 > z2 {
+            return None;
+        }
+        let a = ((z1 - settings.offset_um - 0.5 * h) / h).floor().max(0.0) as usize;
+        let b =
+            (((z2 - settings.offset_um + 0.5 * h) / h).ceil().max(0.0) as usize).min(n_rows - 1);
+        (a <= b).then_some((a, b))
+    };
+    let mut counts = vec![0u32; 2 * n_rows + 1];
+    let mut spans = Vec::with_capacity(data.x.len());
+    for i in 0..data.x.len() {
+        let (x, r) = (data.x[i], data.r[i]);
+        let s = [
+            span(x - r - frame.lo, x + r - frame.lo),
+            span(frame.hi - x - r, frame.hi - x + r),
+        ];
+        for (side, sp) in s.iter().enumerate() {
+            if let Some((a, b)) = sp {
+                for j in *a..=*b {
+                    counts[2 * j + side + 1] += 1;
+                }
+            }
+        }
+        spans.push(s);
+    }
+    for k in 1..counts.len() {
+        counts[k] += counts[k - 1];
+    }
+    let mut members = vec![0u32; counts[2 * n_rows] as usize];
+    let mut fill = counts.clone();
+    for (i, s) in spans.iter().enumerate() {
+        for (side, sp) in s.iter().enumerate() {
+            if let Some((a, b)) = sp {
+                for j in *a..=*b {
+                    members[fill[2 * j + side] as usize] = i as u32;
+                    fill[2 * j + side] += 1;
+                }
+            }
+        }
+    }
+    let fractions = settings.fraction_bounds();
+    let rows: Vec<Row> = (0..n_rows)
+        .into_par_iter()
+        .map(|j| {
+            let (d, a, b) = slab(j);
+            let mut row = Row {
+                distance_um: d,
+                slab_from_um: a,
+                slab_to_um: b,
+                fractions: vec![FractionRow::default(); fractions.len()],
+                ..Row::default()
+            };
+            for side in 0..2 {
+                let unit =
+                    &members[counts[2 * j + side] as usize..counts[2 * j + side + 1] as usize];
+                let (plane, za, zb) = if side == 0 {
+                    (frame.lo + d, frame.lo + a, frame.lo + b)
+                } else {
+                    (frame.hi - d, frame.hi - b, frame.hi - a)
+                };
+                data.slab(unit, za, zb, &frame, &mut row);
+                if side == 0 || !frame.single_plane(d) {
+                    let plane_index = (2 * j + side) as u64;
+                    data.plane(unit, plane, plane_index, &frame, settings, &mut row);
+                }
+            }
+            row
+        })
+        .collect();
+    let mut bulk = Row {
+        fractions: vec![FractionRow::default(); fractions.len()],
+        ..Row::default()
+    };
+    let mut bulk_rows = 0;
+    for r in rows
+        .iter()
+        .filter(|r| r.distance_um >= settings.bulk_from_um * (1.0 - 1e-12))
+    {
+        bulk.add(r);
+        bulk_rows += 1;
+    }
+    bulk.distance_um = settings.bulk_from_um;
+    Ok(Profile {
+        settings: settings.clone(),
+        frame,
+        fractions,
+        rows,
+        bulk,
+        bulk_rows,
+    })
+}
+
+/// The spheres in section coordinates: position along the axis, in-plane position relative to the
+/// window corner, radius, size fraction, and the spheres each one overlaps (CSR).
+struct Spheres {
+    x: Vec<f64>,
+    u: Vec<f64>,
+    v: Vec<f64>,
+    r: Vec<f64>,
+    fraction: Vec<u32>,
+    overlap_start: Vec<u32>,
+    overlaps: Vec<u32>,
+}
+
+const NO_FRACTION: u32 = u32::MAX;
+
+impl Spheres {
+    fn new(packing: &Packing, f: &Frame, s: &Settings) -> Spheres {
+        let sp = &packing.spheres;
+        let edges = &s.fractions_um;
+        let fraction = sp
+            .iter()
+            .map(|b| {
+                let d = 2.0 * b.radius;
+                let last = edges.len() - 1;
+                if d < edges[0] || d > edges[last] {
+                    NO_FRACTION
+                } else {
+                    (edges.partition_point(|e| *e <= d).clamp(1, last) - 1) as u32
+                }
+            })
+            .collect();
+        let mut overlap_start = vec![0u32];
+        let mut overlaps = Vec::new();
+        if !sp.is_empty() {
+            let r_min = sp.iter().map(|b| b.radius).fold(f64::INFINITY, f64::min);
+            let mut grid = CellGrid::new(packing.box_min, packing.box_max, 2.0 * r_min);
+            for (i, b) in sp.iter().enumerate() {
+                grid.insert(i as u32, b.center, b.radius);
+            }
+            let mut stamp = vec![u32::MAX; sp.len()];
+            let mut found = Vec::new();
+            for (i, a) in sp.iter().enumerate() {
+                found.clear();
+                grid.neighbours(a.center, a.radius, i as u32, &mut stamp, |j| {
+                    let b = &sp[j as usize];
+                    let d2: f64 = (0..3).map(|k| (a.center[k] - b.center[k]).powi(2)).sum();
+                    if j as usize != i && d2 < (a.radius + b.radius).powi(2) {
+                        found.push(j);
+                    }
+                });
+                found.sort_unstable();
+                overlaps.extend_from_slice(&found);
+                overlap_start.push(overlaps.len() as u32);
+            }
+        }
+        Spheres {
+            x: sp.iter().map(|b| b.center[f.axis]).collect(),
+            u: sp.iter().map(|b| b.center[f.p] - f.u0).collect(),
+            v: sp.iter().map(|b| b.center[f.q] - f.v0).collect(),
+            r: sp.iter().map(|b| b.radius).collect(),
+            fraction,
+            overlap_start,
+            overlaps,
+        }
+    }
+
+    fn neighbours(&self, i: usize) -> &[u32] {
+        &self.overlaps[self.overlap_start[i] as usize..self.overlap_start[i + 1] as usize]
+    }
+
+    /// The circle of sphere i on the plane at `pos`, if it has a positive radius.
+    fn circle(&self, i: usize, pos: f64) -> Option<Circle> {
+        let rho2 = self.r[i] * self.r[i] - (pos - self.x[i]).powi(2);
+        (rho2 > 0.0).then(|| Circle {
+            u: self.u[i],
+            v: self.v[i],
+            rho: rho2.sqrt(),
+            index: i as u32,
+        })
+    }
+
+    /// Adds the slab [za, zb] (along the axis) measurements of the spheres in `unit` to `row`.
+    fn slab(&self, unit: &[u32], za: f64, zb: f64, f: &Frame, row: &mut Row) {
+        row.slab_volume_um3 += f.window_area() * (zb - za).max(0.0);
+        for &i in unit {
+            let i = i as usize;
+            let (volume, surface) = sphere_in_slab(
+                self.u[i],
+                self.v[i],
+                self.r[i],
+                za - self.x[i],
+                zb - self.x[i],
+                f,
+            );
+            row.slab_solid_um3 += volume;
+            row.slab_surface_um2 += surface;
+            if let Some(fr) = row.fractions.get_mut(self.fraction[i] as usize) {
+                fr.slab_solid_um3 += volume;
+            }
+        }
+    }
+
+    /// Adds one plane's exact and sampled measurements to `row`.
+    fn plane(
+        &self,
+        unit: &[u32],
+        pos: f64,
+        plane_index: u64,
+        f: &Frame,
+        s: &Settings,
+        row: &mut Row,
+    ) {
+        let (w, h) = (f.width, f.height);
+        let circles: Vec<Circle> = unit
+            .iter()
+            .filter_map(|&i| self.circle(i as usize, pos))
+            .filter(|c| {
+                c.u + c.rho > 0.0 && c.u - c.rho < w && c.v + c.rho > 0.0 && c.v - c.rho < h
+            })
+            .collect();
+        row.planes += 1;
+        row.window_area_um2 += w * h;
+        row.particle_sections += circles.len() as u64;
+        let groups = 1 + row.fractions.len();
+        let mut right = vec![Vec::new(); groups];
+        let mut top = vec![Vec::new(); groups];
+        let mut covers = Vec::new();
+        let mut green = vec![0.0; groups];
+        for c in &circles {
+            let i = c.index as usize;
+            let fr = self.fraction[i];
+            let neighbours = self.neighbours(i);
+            let all = exposed(
+                c,
+                w,
+                h,
+                neighbours
+                    .iter()
+                    .filter_map(|&j| self.circle(j as usize, pos)),
+                &mut covers,
+            );
+            row.perimeter_um += c.rho * all.0;
+            green[0] += all.1;
+            let hw = |t: f64| (c.rho * c.rho - t * t).max(0.0).sqrt();
+            if (w - c.u).abs() < c.rho {
+                right[0].push((c.v - hw(w - c.u), c.v + hw(w - c.u)));
+            }
+            if (h - c.v).abs() < c.rho {
+                top[0].push((c.u - hw(h - c.v), c.u + hw(h - c.v)));
+            }
+            if fr != NO_FRACTION {
+                let g = fr as usize + 1;
+                let mine = if neighbours.is_empty() {
+                    all
+                } else {
+                    let same = neighbours
+                        .iter()
+                        .filter(|&&j| self.fraction[j as usize] == fr)
+                        .filter_map(|&j| self.circle(j as usize, pos));
+                    exposed(c, w, h, same, &mut covers)
+                };
+                green[g] += mine.1;
+                row.fractions[g - 1].particle_sections += 1;
+                if (w - c.u).abs() < c.rho {
+                    right[g].push((c.v - hw(w - c.u), c.v + hw(w - c.u)));
+                }
+                if (h - c.v).abs() < c.rho {
+                    top[g].push((c.u - hw(h - c.v), c.u + hw(h - c.v)));
+                }
+            }
+        }
+        for g in 0..groups {
+            let area = green[g]
+                + 0.5 * w * merged(&mut right[g], 0.0, h).0
+                + 0.5 * h * merged(&mut top[g], 0.0, w).0;
+            if g == 0 {
+                row.area_um2 += area;
+            } else {
+                row.fractions[g - 1].area_um2 += area;
+            }
+        }
+        self.sample(&circles, plane_index, f, s, row);
+    }
+
+    /// Point counting and line intercepts on one plane, with random grid offsets from the seed.
+    fn sample(&self, circles: &[Circle], plane_index: u64, f: &Frame, s: &Settings, row: &mut Row) {
+        let (w, h) = (f.width, f.height);
+        let mut rng = ChaCha8Rng::seed_from_u64(
+            s.seed ^ 0x5EC7_105E_C710_5EC7 ^ plane_index.wrapping_mul(0x9E37_79B9_7F4A_7C15),
+        );
+        let n = s.points_per_side;
+        let (su, sv) = (w / n as f64, h / n as f64);
+        let (ou, ov): (f64, f64) = (rng.random::<f64>() * su, rng.random::<f64>() * sv);
+        let mut hit = vec![false; n * n];
+        let index_range = |c: f64, reach: f64, origin: f64, step: f64, count: usize| {
+            let a = ((c - reach - origin) / step).ceil().max(0.0) as usize;
+            let b = ((c + reach - origin) / step).floor();
+            (
+                a,
+                if b < 0.0 {
+                    None
+                } else {
+                    Some((b as usize).min(count - 1))
+                },
+            )
+        };
+        for c in circles {
+            let (b0, b1) = index_range(c.v, c.rho, ov, sv, n);
+            let Some(b1) = b1 else { continue };
+            for b in b0..=b1 {
+                let dv = ov + b as f64 * sv - c.v;
+                let hc2 = c.rho * c.rho - dv * dv;
+                if hc2 <= 0.0 {
+                    continue;
+                }
+                let hc = hc2.sqrt();
+                let (a0, a1) = index_range(c.u, hc, ou, su, n);
+                let Some(a1) = a1 else { continue };
+                for a in a0..=a1 {
+                    if (ou + a as f64 * su - c.u).abs() < hc {
+                        hit[b * n + a] = true;
+                    }
+                }
+            }
+        }
+        row.points += (n * n) as u64;
+        row.point_hits += hit.iter().filter(|x| **x).count() as u64;
+        let m = s.lines_per_direction;
+        let (lu, lv) = (w / m as f64, h / m as f64);
+        let (ou, ov): (f64, f64) = (rng.random::<f64>() * lu, rng.random::<f64>() * lv);
+        // Lines of constant v (running along u) and of constant u (running along v).
+        let mut along_u = vec![Vec::new(); m];
+        let mut along_v = vec![Vec::new(); m];
+        for c in circles {
+            for (lines, centre_across, centre_along, origin, step) in [
+                (&mut along_u, c.v, c.u, ov, lv),
+                (&mut along_v, c.u, c.v, ou, lu),
+            ] {
+                let (k0, k1) = index_range(centre_across, c.rho, origin, step, m);
+                let Some(k1) = k1 else { continue };
+                for (k, line) in lines.iter_mut().enumerate().take(k1 + 1).skip(k0) {
+                    let t = origin + k as f64 * step - centre_across;
+                    let hc2 = c.rho * c.rho - t * t;
+                    if hc2 > 0.0 {
+                        let hc = hc2.sqrt();
+                        line.push((centre_along - hc, centre_along + hc));
+                    }
+                }
+            }
+        }
+        for (lines, length) in [(&mut along_u, w), (&mut along_v, h)] {
+            for line in lines.iter_mut() {
+                let (covered, crossings) = merged(line, 0.0, length);
+                row.line_covered_um += covered;
+                row.intercepts += crossings;
+            }
+            row.line_length_um += m as f64 * length;
+        }
+    }
+}
+
+/// A circle on a plane: centre (u, v) relative to the window corner, radius, sphere index.
+#[derive(Debug, Clone, Copy)]
+struct Circle {
+    u: f64,
+    v: f64,
+    rho: f64,
+    index: u32,
+}
+
+/// Adds the arc of angular half-width `half` around direction `centre` to the covered arcs (in [0, 2π)).
+fn cover(covers: &mut Vec<(f64, f64)>, centre: f64, half: f64) {
+    if half >= PI {
+        covers.push((0.0, 2.0 * PI));
+        return;
+    }
+    if half <= 0.0 {
+        return;
+    }
+    let s = (centre - half).rem_euclid(2.0 * PI);
+    let e = s + 2.0 * half;
+    if e > 2.0 * PI {
+        covers.push((s, 2.0 * PI));
+        covers.push((0.0, e - 2.0 * PI));
+    } else {
+        covers.push((s, e));
+    }
+}
+
+/// The arcs of circle `c` inside the window [0, w] × [0, h] and inside none of `others`: returns (their
+/// total angle, their Green's-theorem term ½∫(u dv − v du)).
+fn exposed(
+    c: &Circle,
+    w: f64,
+    h: f64,
+    others: impl Iterator<Item = Circle>,
+    covers: &mut Vec<(f64, f64)>,
+) -> (f64, f64) {
+    covers.clear();
+    // Outside the window: beyond each edge line at signed distance t in direction φ.
+    for (phi, t) in [
+        (PI, c.u),
+        (0.0, w - c.u),
+        (-0.5 * PI, c.v),
+        (0.5 * PI, h - c.v),
+    ] {
+        if t < c.rho {
+            cover(covers, phi, (t / c.rho).clamp(-1.0, 1.0).acos());
+        }
+    }
+    for o in others {
+        let (du, dv) = (o.u - c.u, o.v - c.v);
+        let d = du.hypot(dv);
+        if d >= c.rho + o.rho || d + o.rho <= c.rho && !(d == 0.0 && o.rho == c.rho) {
+            continue;
+        }
+        if d + c.rho <= o.rho {
+            // Inside the other circle; identical circles: the lower index one stays.
+            if d == 0.0 && o.rho == c.rho && o.index > c.index {
+                continue;
+            }
+            return (0.0, 0.0);
+        }
+        let cos = (d * d + c.rho * c.rho - o.rho * o.rho) / (2.0 * d * c.rho);
+        cover(covers, dv.atan2(du), cos.clamp(-1.0, 1.0).acos());
+    }
+    if covers.is_empty() {
+        return (2.0 * PI, PI * c.rho * c.rho);
+    }
+    covers.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+    let (mut angle, mut green, mut cur) = (0.0, 0.0, 0.0);
+    let mut arc = |t1: f64, t2: f64| {
+        angle += t2 - t1;
+        green += 0.5
+            * (c.rho * c.rho * (t2 - t1)
+                + c.rho * (c.u * (t2.sin() - t1.sin()) - c.v * (t2.cos() - t1.cos())));
+    };
+    for &(s, e) in covers.iter() {
+        if s > cur {
+            arc(cur, s);
+        }
+        cur = cur.max(e);
+    }
+    if cur < 2.0 * PI {
+        arc(cur, 2.0 * PI);
+    }
+    (angle, green)
+}
+
+/// Merges intervals clipped to [lo, hi]: (covered length, merged endpoints strictly inside (lo, hi)).
+fn merged(intervals: &mut [(f64, f64)], lo: f64, hi: f64) -> (f64, u64) {
+    intervals.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+    let (mut covered, mut crossings) = (0.0, 0);
+    let mut current: Option<(f64, f64)> = None;
+    let close = |(a, b): (f64, f64), covered: &mut f64, crossings: &mut u64| {
+        let (a, b) = (a.max(lo), b.min(hi));
+        if b > a {
+            *covered += b - a;
+            *crossings += u64::from(a > lo) + u64::from(b < hi);
+        }
+    };
+    for &(a, b) in intervals.iter() {
+        current = match current {
+            Some((ca, cb)) if a <= cb => Some((ca, cb.max(b))),
+            Some(done) => {
+                close(done, &mut covered, &mut crossings);
+                Some((a, b))
+            }
+            None => Some((a, b)),
+        };
+    }
+    if let Some(done) = current {
+        close(done, &mut covered, &mut crossings);
+    }
+    (covered, crossings)
+}
+
+/// Area and angle of a lone circle (centre (u, v), radius ρ) inside the window [0, w] × [0, h].
+fn clipped_circle(u: f64, v: f64, rho: f64, w: f64, h: f64) -> (f64, f64) {
+    if rho <= 0.0 {
+        return (0.0, 0.0);
+    }
+    let c = Circle {
+        u,
+        v,
+        rho,
+        index: 0,
+    };
+    let mut covers = Vec::new();
+    let (angle, green) = exposed(&c, w, h, std::iter::empty(), &mut covers);
+    let chord = |t: f64, centre: f64, len: f64| {
+        if t.abs() < rho {
+            let hc = (rho * rho - t * t).sqrt();
+            ((centre + hc).min(len) - (centre - hc).max(0.0)).max(0.0)
+        } else {
+            0.0
+        }
+    };
+    (
+        green + 0.5 * w * chord(w - u, v, h) + 0.5 * h * chord(h - v, u, w),
+        angle,
+    )
+}
+
+/// Volume and surface of a sphere (in-plane centre (u, v) relative to the window corner, radius r) inside
+/// the slab t ∈ [t1, t2] (offsets along the axis from its centre) and the window.
+fn sphere_in_slab(u: f64, v: f64, r: f64, t1: f64, t2: f64, f: &Frame) -> (f64, f64) {
+    let (t1, t2) = (t1.clamp(-r, r), t2.clamp(-r, r));
+    let (w, h) = (f.width, f.height);
+    if t2 <= t1 || u + r <= 0.0 || u - r >= w || v + r <= 0.0 || v - r >= h {
+        return (0.0, 0.0);
+    }
+    if u - r >= 0.0 && u + r <= w && v - r >= 0.0 && v + r <= h {
+        let volume = PI * (r * r * (t2 - t1) - (t2.powi(3) - t1.powi(3)) / 3.0);
+        return (volume, 2.0 * PI * r * (t2 - t1));
+    }
+    // Break where the clipped circle changes shape: tangent to an edge line or through a corner.
+    let mut breaks = vec![t1, t2];
+    let edges = [u, w - u, v, h - v];
+    let corners = [(u, v), (w - u, v), (u, h - v), (w - u, h - v)].map(|(a, b)| a.hypot(b));
+    for e in edges.iter().map(|e| e.abs()).chain(corners) {
+        if e < r {
+            let t = (r * r - e * e).sqrt();
+            breaks.extend([-t, t].into_iter().filter(|x| *x > t1 && *x < t2));
+        }
+    }
+    breaks.sort_unstable_by(f64::total_cmp);
+    let (nodes, weights) = gauss_legendre();
+    let (mut volume, mut angle) = (0.0, 0.0);
+    for piece in breaks.windows(2) {
+        let (a, len) = (piece[0], piece[1] - piece[0]);
+        if len <= 0.0 {
+            continue;
+        }
+        for (x, wt) in nodes.iter().zip(weights) {
+            // t = a + len·s²(3 − 2s): square-root behaviour at both ends becomes smooth.
+            let s = 0.5 * (x + 1.0);
+            let t = a + len * s * s * (3.0 - 2.0 * s);
+            let jac = len * 6.0 * s * (1.0 - s) * 0.5;
+            let (area, ang) = clipped_circle(u, v, (r * r - t * t).max(0.0).sqrt(), w, h);
+            volume += wt * jac * area;
+            angle += wt * jac * ang;
+        }
+    }
+    (volume, r * angle)
+}
+
+/// 16-point Gauss–Legendre nodes and weights on [−1, 1].
+fn gauss_legendre() -> &'static (Vec<f64>, Vec<f64>) {
+    static GL: OnceLock<(Vec<f64>, Vec<f64>)> = OnceLock::new();
+    GL.get_or_init(|| {
+        const N: usize = 16;
+        let (mut x, mut w) = (Vec::with_capacity(N), Vec::with_capacity(N));
+        for i in 0..N {
+            let mut z = (PI * (i as f64 + 0.75) / (N as f64 + 0.5)).cos();
+            let mut dp = 0.0;
+            for _ in 0..100 {
+                let (mut p0, mut p1) = (1.0, z);
+                for k in 2..=N {
+                    let p2 = ((2 * k - 1) as f64 * z * p1 - (k - 1) as f64 * p0) / k as f64;
+                    p0 = p1;
+                    p1 = p2;
+                }
+                dp = N as f64 * (z * p1 - p0) / (z * z - 1.0);
+                let dz = p1 / dp;
+                z -= dz;
+                if dz.abs() < 1e-16 {
+                    break;
+                }
+            }
+            x.push(z);
+            w.push(2.0 / ((1.0 - z * z) * dp * dp));
+        }
+        (x, w)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use std::f64::consts::FRAC_PI_2;
+
+    use super::*;
+    use crate::packing::Sphere;
+
+    fn packing(edge: f64, spheres: &[([f64; 3], f64)]) -> Packing {
+        Packing {
+            box_min: [0.0; 3],
+            box_max: [edge; 3],
+            spheres: spheres
+                .iter()
+                .enumerate()
+                .map(|(i, (c, r))| Sphere {
+                    id: i as u64,
+                    center: *c,
+                    radius: *r,
+                })
+                .collect(),
+        }
+    }
+
+    fn settings(spacing: f64, offset: f64) -> Settings {
+        Settings {
+            axis: 0,
+            spacing_um: spacing,
+            offset_um: offset,
+            side_margin_um: 0.0,
+            bulk_from_um: 0.0,
+            fractions_um: vec![1.0, 3.0],
+            points_per_side: 20,
+            lines_per_direction: 10,
+            seed: 1,
+        }
+    }
+
+    fn close(a: f64, b: f64, tol: f64) -> bool {
+        (a - b).abs() <= tol * b.abs().max(1e-300)
+    }
+
+    #[test]
+    fn one_sphere_serial_sections_have_exact_areas_perimeters_and_slabs() {
+        let p = packing(10.0, &[([2.0, 5.0, 5.0], 1.0)]);
+        for (offset, cavalieri) in [(0.0, 3.92699), (0.25, 4.31969)] {
+            let prof = analyse(&p, &settings(0.5, offset)).unwrap();
+            let mut sum = 0.0;
+            for r in &prof.rows {
+                let delta: f64 = r.distance_um - 2.0;
+                let rho2 = (1.0 - delta * delta).max(0.0);
+                assert!((r.area_um2 - PI * rho2).abs() < 1e-12, "{r:?}");
+                assert!((r.perimeter_um - 2.0 * PI * rho2.sqrt()).abs() < 1e-12);
+                assert_eq!(r.particle_sections, u64::from(rho2 > 0.0));
+                sum += r.area_um2;
+            }
+            assert!(
+                (0.5 * sum - cavalieri).abs() < 5e-6,
+                "offset {offset}: {}",
+                0.5 * sum
+            );
+            // The slabs tile the half box: the sphere's whole volume and surface, exactly.
+            let solid: f64 = prof.rows.iter().map(|r| r.slab_solid_um3).sum();
+            let surface: f64 = prof.rows.iter().map(|r| r.slab_surface_um2).sum();
+            assert!(close(solid, 4.0 * PI / 3.0, 1e-12) && close(surface, 4.0 * PI, 1e-12));
+        }
+        // Cavalieri's estimate is unbiased over uniform offsets: its mean is 4π/3.
+        let n = 100;
+        let mean: f64 = (0..n)
+            .map(|k| {
+                let prof = analyse(&p, &settings(0.5, 0.5 * (k as f64 + 0.5) / n as f64)).unwrap();
+                0.5 * prof.rows.iter().map(|r| r.area_um2).sum::<f64>()
+            })
+            .sum::<f64>()
+            / n as f64;
+        assert!((mean - 4.0 * PI / 3.0).abs() < 1e-4, "{mean}");
+    }
+
+    #[test]
+    fn a_simple_cubic_lattice_gives_the_exact_densities() {
+        // R = 1 on a lattice of spacing 3, four cells a side.
+        let mut s = Vec::new();
+        for i in 0..4 {
+            for j in 0..4 {
+                for k in 0..4 {
+                    s.push((
+                        [
+                            1.5 + 3.0 * i as f64,
+                            1.5 + 3.0 * j as f64,
+                            1.5 + 3.0 * k as f64,
+                        ],
+                        1.0,
+                    ));
+                }
+            }
+        }
+        let p = packing(12.0, &s);
+        let prof = analyse(&p, &settings(0.05, 0.025)).unwrap();
+        let b = &prof.bulk;
+        assert_eq!(prof.bulk_rows, prof.rows.len());
+        assert!(close(
+            b.slab_volume_fraction().unwrap(),
+            4.0 * PI / 81.0,
+            1e-12
+        ));
+        assert!(close(
+            b.slab_surface_density().unwrap(),
+            4.0 * PI / 27.0,
+            1e-12
+        ));
+        assert!((b.slab_mean_free_path().unwrap() - 7.26103).abs() < 1e-5);
+        assert!((4.0 * PI / 81.0 - 0.155140).abs() < 1e-6);
+        // Sections at the midpoints of h = 0.05: Σ h·π(1 − δ²) = 4π/3 + πh²/6 per sphere, exactly (the
+        // midpoint rule on a parabola), over 27 µm³ a sphere.
+        let h = 0.05;
+        let midpoint = (4.0 * PI / 3.0 + PI * h * h / 6.0) / 27.0;
+        assert!(
+            close(b.area_fraction().unwrap(), midpoint, 1e-12),
+            "{:?}",
+            b.area_fraction()
+        );
+        assert!(
+            close(b.surface_density().unwrap(), 4.0 * PI / 27.0, 2e-3),
+            "{:?}",
+            b.surface_density()
+        );
+        assert!(close(b.mean_free_path().unwrap(), 7.26103, 2e-3));
+        // Sampled estimators: unbiased, with scatter.
+        assert!(
+            (b.point_fraction().unwrap() - 4.0 * PI / 81.0).abs() < 0.01,
+            "{:?}",
+            b.point_fraction()
+        );
+        // L_A = π²/27 (mean perimeter π² a sphere over a 3 × 3 × 3 cell); (π/2)·P_L estimates it.
+        let la = FRAC_PI_2 * b.intercept_density().unwrap();
+        assert!(close(la, PI * PI / 27.0, 0.03), "{la}");
+        assert!(close(b.lineal_fraction().unwrap(), 4.0 * PI / 81.0, 0.05));
+    }
+
+    #[test]
+    fn overlapping_circles_are_measured_as_their_union() {
+        // Unit spheres at distance 1 in the plane x = 5, and a duplicate of the first.
+        let p = packing(
+            10.0,
+            &[
+                ([5.0, 5.0, 5.0], 1.0),
+                ([5.0, 6.0, 5.0], 1.0),
+                ([5.0, 5.0, 5.0], 1.0),
+            ],
+        );
+        let prof = analyse(&p, &settings(0.5, 0.0)).unwrap();
+        let r = prof.rows.iter().find(|r| r.distance_um == 5.0).unwrap();
+        assert_eq!(r.planes, 1);
+        assert!(
+            (r.area_um2 - (4.0 * PI / 3.0 + 3f64.sqrt() / 2.0)).abs() < 1e-12,
+            "{}",
+            r.area_um2
+        );
+        assert!((r.perimeter_um - 8.0 * PI / 3.0).abs() < 1e-12);
+        assert!((r.fractions[0].area_um2 - r.area_um2).abs() < 1e-12);
+        // A circle inside another adds nothing.
+        let p = packing(10.0, &[([5.0, 5.0, 5.0], 1.0), ([5.0, 5.2, 5.0], 0.5)]);
+        let prof = analyse(&p, &settings(0.5, 0.0)).unwrap();
+        let r = prof.rows.iter().find(|r| r.distance_um == 5.0).unwrap();
+        assert!((r.area_um2 - PI).abs() < 1e-12 && (r.perimeter_um - 2.0 * PI).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_window_clips_circles_and_slabs_exactly() {
+        // A sphere centred on the window's corner: a quarter of everything.
+        let p = packing(10.0, &[([5.0, 0.0, 0.0], 1.0)]);
+        let prof = analyse(&p, &settings(0.5, 0.0)).unwrap();
+        let r = prof.rows.iter().find(|r| r.distance_um == 5.0).unwrap();
+        assert!((r.area_um2 - PI / 4.0).abs() < 1e-12 && (r.perimeter_um - PI / 2.0).abs() < 1e-12);
+        let solid: f64 = prof.rows.iter().map(|r| r.slab_solid_um3).sum();
+        let surface: f64 = prof.rows.iter().map(|r| r.slab_surface_um2).sum();
+        assert!(
+            close(solid, PI / 3.0, 1e-10) && close(surface, PI, 1e-10),
+            "{solid} {surface}"
+        );
+        // A sphere 0.5 from an edge: the sphere less a cap of height 0.5 (surface 4π − 2π·0.5).
+        let p = packing(10.0, &[([2.0, 0.5, 5.0], 1.0)]);
+        let prof = analyse(&p, &settings(0.5, 0.25)).unwrap();
+        let solid: f64 = prof.rows.iter().map(|r| r.slab_solid_um3).sum();
+        let surface: f64 = prof.rows.iter().map(|r| r.slab_surface_um2).sum();
+        let cap = PI * 0.25 * (3.0 - 0.5) / 3.0;
+        assert!(close(solid, 4.0 * PI / 3.0 - cap, 1e-10), "{solid}");
+        assert!(close(surface, 3.0 * PI, 1e-10), "{surface}");
+        // A section clipped by one edge: circle less a segment.
+        let r = prof.rows.iter().find(|r| r.distance_um == 2.25).unwrap();
+        let rho: f64 = (1.0f64 - 0.0625).sqrt();
+        let segment = rho * rho * (0.5 / rho).acos() - 0.5 * (rho * rho - 0.25).sqrt();
+        assert!((r.area_um2 - (PI * rho * rho - segment)).abs() < 1e-12);
+        assert!((r.perimeter_um - rho * (2.0 * PI - 2.0 * (0.5 / rho).acos())).abs() < 1e-12);
+    }
+
+    #[test]
+    fn tangent_sections_wall_contact_and_empty_sections_stay_finite() {
+        // Touching the wall at x = 0: the plane at d = 0 is tangent to it; d = 2 is tangent on the far side.
+        let p = packing(10.0, &[([1.0, 5.0, 5.0], 1.0)]);
+        let prof = analyse(&p, &settings(0.5, 0.0)).unwrap();
+        for d in [0.0, 2.0, 4.0] {
+            let r = prof.rows.iter().find(|r| r.distance_um == d).unwrap();
+            assert_eq!(
+                (r.particle_sections, r.area_um2, r.perimeter_um),
+                (0, 0.0, 0.0)
+            );
+            assert_eq!(r.area_fraction(), Some(0.0));
+            assert_eq!(
+                r.mean_free_path(),
+                None,
+                "λ of an empty section is infinite: reported as None"
+            );
+            assert_eq!(r.bond_capacity(), Some(0.0));
+            assert_eq!(r.mean_free_path_sampled(), None);
+        }
+        // The slab [0, 0.25] holds the cap of height 0.25 exactly.
+        let cap = PI * 0.0625 * (3.0 - 0.25) / 3.0;
+        assert!(close(prof.rows[0].slab_solid_um3, cap, 1e-12));
+        // An empty packing: every row defined or None, never NaN.
+        let prof = analyse(&packing(10.0, &[]), &settings(0.5, 0.25)).unwrap();
+        for r in prof.rows.iter().chain([&prof.bulk]) {
+            for q in Quantity::MAIN {
+                assert!(q.of(r).is_none_or(f64::is_finite), "{q:?}");
+                assert!(prof.normalised(q, r).is_none_or(f64::is_finite));
+            }
+        }
+        // A plane inside one huge sphere: everything covered, no boundary.
+        let p = packing(10.0, &[([5.0, 5.0, 5.0], 50.0)]);
+        let prof = analyse(&p, &settings(0.5, 0.25)).unwrap();
+        let r = &prof.rows[3];
+        assert!(close(r.area_fraction().unwrap(), 1.0, 1e-12) && r.perimeter_um == 0.0);
+        assert_eq!(
+            (r.mean_free_path(), r.bond_capacity(), r.point_fraction()),
+            (None, None, Some(1.0))
+        );
+    }
+
+    #[test]
+    fn a_boolean_model_matches_its_closed_forms() {
+        // Poisson centres (intensity n) of unit spheres, nv = 0.8, in a box extended by R so the inside
+        // is stationary: V_V = 1 − e^(−nv), S_V = 4πR² n e^(−nv).
+        let (edge, nv) = (30.0, 0.8);
+        let n = nv / (4.0 * PI / 3.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let count = (n * (edge + 2.0f64).powi(3)).round() as usize;
+        let s: Vec<([f64; 3], f64)> = (0..count)
+            .map(|_| {
+                (
+                    [0; 3].map(|_| rng.random::<f64>() * (edge + 2.0) - 1.0),
+                    1.0,
+                )
+            })
+            .collect();
+        let prof = analyse(&packing(edge, &s), &settings(0.25, 0.125)).unwrap();
+        let b = &prof.bulk;
+        let vv = 1.0 - (-nv as f64).exp();
+        let sv = n * 4.0 * PI * (-nv as f64).exp();
+        assert!(
+            (b.area_fraction().unwrap() - vv).abs() < 0.01,
+            "{:?} vs {vv}",
+            b.area_fraction()
+        );
+        assert!(
+            close(b.surface_density().unwrap(), sv, 0.015),
+            "{:?} vs {sv}",
+            b.surface_density()
+        );
+        // The exact matrix mean free path 4(1 − V_V)/S_V = 1/(nπR²)·... follows.
+        let lambda = 4.0 * (1.0 - vv) / sv;
+        assert!(
+            close(b.mean_free_path().unwrap(), lambda, 0.03),
+            "{:?} vs {lambda}",
+            b.mean_free_path()
+        );
+    }
+
+    #[test]
+    fn near_a_wall_parallel_sections_underestimate_the_surface_density() {
+        // Boolean unit spheres with centres kept ≥ R from the walls x = 0 and x = L (exact-cases.md):
+        // V_V(z) = 1 − exp(−n v(z)), v(z) = πz²(3R − z)/3; S_V(z) = 2πRn·min(z, 2R)·exp(−n v(z));
+        // L_A(z)/S_V(z) = 0.493 at z = 0.3 R, 0.785 = π/4 at z = R.
+        let (edge, nv) = (30.0, 0.8);
+        let n = nv / (4.0 * PI / 3.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let count = (n * (edge - 2.0) * (edge + 2.0f64).powi(2)).round() as usize;
+        let s: Vec<([f64; 3], f64)> = (0..count)
+            .map(|_| {
+                let c = [0; 3].map(|_| rng.random::<f64>() * (edge + 2.0) - 1.0);
+                ([1.0 + rng.random::<f64>() * (edge - 2.0), c[1], c[2]], 1.0)
+            })
+            .collect();
+        let prof = analyse(&packing(edge, &s), &settings(0.1, 0.05)).unwrap();
+        for (z, aa, ratio) in [(0.3, 0.0474, 0.493), (1.0, 0.3297, 0.785)] {
+            // Pool the rows within ±0.05 of z.
+            let mut r = Row::default();
+            for row in prof
+                .rows
+                .iter()
+                .filter(|r| (r.distance_um - z).abs() < 0.051)
+            {
+                r.add(row);
+            }
+            let v = PI * z * z * (3.0 - z) / 3.0;
+            let sv = 2.0 * PI * n * z * (-n * v).exp();
+            let la_over_sv = r.perimeter_density().unwrap() / sv;
+            assert!(
+                close(r.area_fraction().unwrap(), aa, 0.1),
+                "{z}: {:?}",
+                r.area_fraction()
+            );
+            assert!(close(la_over_sv, ratio, 0.1), "{z}: {la_over_sv}");
+        }
+    }
+
+    #[test]
+    fn the_itz_thickness_is_where_the_profile_settles() {
+        let d = [0.5, 1.5, 2.5, 3.5, 4.5];
+        let v = [Some(0.2), Some(1.2), Some(0.97), Some(1.04), Some(1.0)];
+        assert_eq!(settling_distance(&d, &v, 0.05), Some(2.5));
+        assert_eq!(settling_distance(&d, &v, 0.01), Some(4.5));
+        assert_eq!(settling_distance(&d, &v, 0.25), Some(1.5));
+        let never = [Some(1.0), Some(1.0), None, Some(1.0), Some(1.1)];
+        assert_eq!(settling_distance(&d, &never, 0.05), None);
+        assert_eq!(
+            settling_distance(
+                &d,
+                &[Some(1.0), Some(1.0), None, Some(1.0), Some(1.0)],
+                0.05
+            ),
+            Some(3.5)
+        );
+    }
+
+    #[test]
+    fn doubling_fractions_step_by_two_and_end_at_the_largest() {
+        let e = doubling_fractions(2.0, 50.0);
+        assert_eq!(e, vec![2.0, 4.0, 8.0, 16.0, 32.0, 50.0]);
+        assert_eq!(doubling_fractions(10.0, 10.0), vec![10.0, 10.0]);
+        // Membership: d_k ≤ d < d_(k+1), the last including its upper edge.
+        let p = packing(
+            100.0,
+            &[([50.0; 3], 2.0), ([50.0; 3], 25.0), ([50.0; 3], 0.5)],
+        );
+        let mut s = settings(1.0, 0.5);
+        s.fractions_um = e;
+        let sp = Spheres::new(&p, &Frame::new(&p, 0, 0.0), &s);
+        assert_eq!(sp.fraction, vec![1, 4, NO_FRACTION]);
+    }
+
+    #[test]
+    fn settings_that_leave_no_window_or_no_bulk_name_their_key() {
+        let p = packing(10.0, &[]);
+        let mut s = settings(0.5, 0.25);
+        s.side_margin_um = 5.0;
+        assert_eq!(s.check(&p).unwrap_err().0, "sections.side_margin_um");
+        let mut s = settings(0.5, 0.25);
+        s.bulk_from_um = 6.0;
+        assert_eq!(s.check(&p).unwrap_err().0, "sections.bulk_from_um");
+        let mut s = settings(0.5, 0.25);
+        s.offset_um = 0.5;
+        assert_eq!(s.check(&p).unwrap_err().0, "sections.offset_um");
+    }
+}
