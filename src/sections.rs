@@ -314,7 +314,10 @@ impl Stage for SectionsStage {
             match t.thickness_um {
                 Some(v) => tracing::info!("ITZ thickness ({}): {v} µm", t.quantity),
                 None => {
-                    tracing::info!("ITZ thickness ({}): not settled within the box", t.quantity)
+                    tracing::info!(
+                        "ITZ thickness ({}): not settled before the bulk region",
+                        t.quantity
+                    )
                 }
             }
         }
@@ -339,6 +342,7 @@ impl Stage for SectionsStage {
                 "bond_capacity": bulk.bond_capacity(),
                 "slab_volume_fraction": bulk.slab_volume_fraction(),
                 "slab_surface_density": bulk.slab_surface_density(),
+                "slab_mean_free_path_um": bulk.slab_mean_free_path(),
                 "point_fraction": bulk.point_fraction(),
                 "intercept_density": bulk.intercept_density(),
             },
@@ -479,7 +483,7 @@ fn write_itz(path: &Path, itz: &[stereology::ItzThickness], t: &SectionsTable) -
             let status = if row.thickness_um.is_some() {
                 "settled"
             } else {
-                "not settled within the box"
+                "not settled before the bulk region"
             };
             writeln!(
                 w,

@@ -44,7 +44,7 @@
 //! axis); bulk values pool those rows (sums of areas, perimeters, volumes, then the same formulas), and the
 //! `*_norm` quantities are row value / bulk value. The ITZ thickness of a quantity is the smallest row
 //! distance from which on the normalised profile (pooled over a moving window of `itz_smoothing` µm) stays
-//! within ±tolerance of 1.
+//! within ±tolerance of 1 all the way to the bulk region.
 //!
 //! Work is O(N + number of sphere–plane cuts): spheres are bucketed by the slabs they cross; rows run in
 //! parallel and each sums in sphere order, so results do not depend on the thread count. Lengths in µm.
@@ -464,12 +464,18 @@ impl Profile {
         (b != 0.0).then_some(q.of(row)? / b)
     }
 
-    /// Rows pooled over a moving window of `width` µm (|d_k − d_j| ≤ width/2), keeping each row's distance.
+    /// Rows pooled over a moving window centred on each row, |d_k − d_j| ≤ min(width/2, d_j, L/2 − d_j)
+    /// (narrowed near the wall and the box centre so that it stays symmetric, hence unbiased for a linear
+    /// profile), keeping each row's distance.
     pub fn smoothed(&self, width: f64) -> Vec<Row> {
         let rows = &self.rows;
-        let reach = 0.5 * width.max(0.0) * (1.0 + 1e-12);
         rows.iter()
             .map(|r| {
+                let reach = (0.5 * width.max(0.0))
+                    .min(r.distance_um)
+                    .min(self.frame.half - r.distance_um)
+                    .max(0.0)
+                    * (1.0 + 1e-12);
                 let mut s = Row {
                     distance_um: r.distance_um,
                     slab_from_um: r.slab_from_um,
@@ -497,10 +503,18 @@ impl Profile {
             .collect()
     }
 
-    /// ITZ thickness of each of [`Profile::itz_quantities`] (the profiles pooled over `smoothing_um`), and
-    /// last a `size_grading` row: the largest of the size fractions' thicknesses (None if any never settles).
+    /// ITZ thickness of each of [`Profile::itz_quantities`]: the smallest row distance from which on the
+    /// normalised profile, pooled over `smoothing_um` ([`Profile::smoothed`]), stays within ±`tolerance`
+    /// of 1 up to the bulk region (None: it does not, the ITZ reaches into the bulk region); last a
+    /// `size_grading` row, the largest of the size fractions' thicknesses (None if any is None).
     pub fn itz(&self, tolerance: f64, smoothing_um: f64) -> Vec<ItzThickness> {
-        let rows = self.smoothed(smoothing_um);
+        let mut rows = self.smoothed(smoothing_um);
+        // Only the rows short of the bulk region decide (the bulk is the reference, its scatter is noise).
+        let near = rows
+            .iter()
+            .filter(|r| r.distance_um < self.settings.bulk_from_um)
+            .count();
+        rows.truncate(near.max(1));
         let distances: Vec<f64> = rows.iter().map(|r| r.distance_um).collect();
         let mut out: Vec<ItzThickness> = self
             .itz_quantities()
@@ -1468,6 +1482,46 @@ mod tests {
             ),
             Some(3.5)
         );
+    }
+
+    #[test]
+    fn the_itz_thickness_ignores_the_bulk_region_and_smoothing_stays_symmetric() {
+        let p = packing(20.0, &[]);
+        let mut st = settings(1.0, 0.5);
+        st.bulk_from_um = 6.0;
+        let values = [0.2, 0.5, 0.8, 0.97, 1.03, 0.99, 1.0, 0.8, 1.0, 1.0];
+        let rows: Vec<Row> = values
+            .iter()
+            .enumerate()
+            .map(|(j, v)| Row {
+                distance_um: 0.5 + j as f64,
+                window_area_um2: 1.0,
+                area_um2: *v,
+                ..Row::default()
+            })
+            .collect();
+        let prof = Profile {
+            settings: st,
+            frame: Frame::new(&p, 0, 0.0),
+            fractions: vec![],
+            rows,
+            bulk: Row {
+                window_area_um2: 1.0,
+                area_um2: 1.0,
+                ..Row::default()
+            },
+            bulk_rows: 4,
+        };
+        let itz = prof.itz(0.05, 0.0);
+        assert_eq!(itz[0].quantity, "area_fraction");
+        // Rows short of 6 µm decide: within ±5 % from 3.5 µm on (the 0.8 at 7.5 µm is bulk scatter).
+        assert_eq!(itz[0].thickness_um, Some(3.5));
+        assert_eq!(prof.itz(0.01, 0.0)[0].thickness_um, None);
+        // Pooled over 2 µm: row 1.5 pools 0.5–2.5 (symmetric); row 0.5 only itself.
+        let sm = prof.smoothed(2.0);
+        assert!((sm[1].area_fraction().unwrap() - 0.5).abs() < 1e-12);
+        assert_eq!(sm[0].area_um2, 0.2);
+        assert!((sm[4].area_fraction().unwrap() - (0.97 + 1.03 + 0.99) / 3.0).abs() < 1e-12);
     }
 
     #[test]

@@ -1,0 +1,197 @@
+//! The real binary's sections stage: `spacepack sections` on a shipped scene, a lattice packing file with
+//! exact answers, and bad `[sections]` input.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn spacepack(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_spacepack"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("the binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn manifest(out: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap()
+}
+
+const PROFILE_HEADER: &str = "distance_um,planes,particle_sections,area_fraction,perimeter_density,\
+surface_density,mean_free_path_um,bond_capacity,area_fraction_norm,perimeter_density_norm,\
+surface_density_norm,mean_free_path_norm,bond_capacity_norm,slab_from_um,slab_to_um,\
+slab_volume_fraction,slab_surface_density,slab_mean_free_path_um,slab_volume_fraction_norm,\
+slab_surface_density_norm,slab_mean_free_path_norm,surface_density_ratio,points,point_fraction,\
+line_length_um,intercepts,intercept_density,lineal_fraction,mean_free_path_sampled_um";
+
+#[test]
+fn sections_writes_profiles_the_itz_table_plots_and_images() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("qs");
+    let o = spacepack(&[
+        "-q",
+        "sections",
+        "scenes/quickstart.toml",
+        "--out",
+        &out.display().to_string(),
+        "--set",
+        "mix.particles=500",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let profile = std::fs::read_to_string(out.join("profile.csv")).unwrap();
+    let mut lines = profile.lines();
+    assert_eq!(lines.next(), Some(PROFILE_HEADER));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let m = manifest(&out);
+    assert_eq!(m["status"], "ok");
+    let sections = &m["results"]["sections"];
+    assert_eq!(rows.len() as u64, sections["rows"].as_u64().unwrap());
+    assert!(
+        rows.iter()
+            .all(|r| r.len() == PROFILE_HEADER.split(',').count())
+    );
+    // Distances step by the spacing from spacing/2; the first row is next to the wall.
+    assert_eq!(rows[0][0], "0.25");
+    assert_eq!(rows[1][0], "0.75");
+    let fractions = std::fs::read_to_string(out.join("profile_fractions.csv")).unwrap();
+    assert!(fractions.starts_with(
+        "distance_um,d_from_um,d_to_um,particle_sections,area_fraction,area_fraction_norm,slab_volume_fraction\n0.25,1.9,4,"
+    ));
+    assert_eq!(fractions.lines().count(), 1 + 5 * rows.len());
+    let itz = std::fs::read_to_string(out.join("itz_thickness.csv")).unwrap();
+    assert!(itz.starts_with(
+        "quantity,thickness_um,tolerance,smoothing_um,bulk_value,status\narea_fraction,"
+    ));
+    assert!(itz.contains("\nsize_grading,") && itz.contains(",0.05,5,"));
+    for text in [&profile, &fractions, &itz] {
+        let lower = text.to_lowercase();
+        assert!(
+            !lower.contains("nan") && !lower.contains("inf"),
+            "non-finite cell"
+        );
+    }
+    for name in [
+        "profile_volume_fraction",
+        "profile_mean_free_path",
+        "profile_bond_capacity",
+        "profile_surface_density",
+        "profile_fractions",
+        "profile_normalised",
+    ] {
+        assert!(
+            out.join(format!("{name}.png")).exists() && out.join(format!("{name}.svg")).exists(),
+            "{name}"
+        );
+    }
+    for name in [
+        "section_2um.png",
+        "section_30um.png",
+        "thin_section_2um.png",
+        "thin_section_30um.png",
+    ] {
+        let img = image::open(out.join(name)).unwrap();
+        assert!(img.width() > 1000 && img.height() > 1000, "{name}");
+    }
+    // Only the packing and sections stages ran.
+    let stages: Vec<&String> = m["results"].as_object().unwrap().keys().collect();
+    assert_eq!(stages, ["pack", "sections"]);
+}
+
+#[test]
+fn a_simple_cubic_lattice_file_gives_the_exact_densities() {
+    // R = 1 at spacing 3, four cells a side: V_V = 4π/81, S_V = 4π/27, λ = 7.26103.
+    let dir = tempfile::tempdir().unwrap();
+    let mut csv = String::from("x,y,z,r\n");
+    for i in 0..4 {
+        for j in 0..4 {
+            for k in 0..4 {
+                let c = |n: i32| 1.5 + 3.0 * f64::from(n);
+                csv.push_str(&format!("{},{},{},1\n", c(i), c(j), c(k)));
+            }
+        }
+    }
+    std::fs::write(dir.path().join("lattice.csv"), csv).unwrap();
+    let scene = dir.path().join("lattice.toml");
+    std::fs::write(
+        &scene,
+        "name = \"lattice\"\nseed = 1\n[cement]\npsd = \"mono\"\nd_um = 2.0\n[pack]\nmethod = \"file\"\n\
+         file = \"lattice.csv\"\nbox_min_um = [0, 0, 0]\nbox_max_um = [12, 12, 12]\n[sections]\naxis = \"z\"\n\
+         spacing_um = 0.05\nside_margin_um = 0\nbulk_from_um = 0\nimage_at_um = [1.5]\nimage_px = 200\n",
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let o = spacepack(&[
+        "-q",
+        "run",
+        &scene.display().to_string(),
+        "--out",
+        &out.display().to_string(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let b = &manifest(&out)["results"]["sections"]["bulk"];
+    let get = |k: &str| b[k].as_f64().unwrap();
+    let pi = std::f64::consts::PI;
+    assert!((get("slab_volume_fraction") - 4.0 * pi / 81.0).abs() < 1e-12);
+    assert!((get("slab_surface_density") - 4.0 * pi / 27.0).abs() < 1e-12);
+    assert!((get("slab_mean_free_path_um") - 7.26103).abs() < 1e-5);
+    assert!((get("area_fraction") / 0.155140 - 1.0).abs() < 1e-3);
+    assert!((get("mean_free_path_um") / 7.26103 - 1.0).abs() < 3e-3);
+    let img = image::open(out.join("section_1.5um.png")).unwrap();
+    assert!(img.width() > 200);
+}
+
+#[test]
+fn bad_sections_input_names_the_key_and_exits_2() {
+    let base = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/quickstart.toml"),
+    )
+    .unwrap();
+    let cases = [
+        (
+            base.replace("spacing_um = 0.5", "spacing_um = -1"),
+            "sections.spacing_um",
+        ),
+        (
+            base.replace("spacing_um = 0.5", "spacing = 0.5"),
+            "unknown field `spacing`",
+        ),
+        (
+            base.replace("spacing_um = 0.5", "spacing_um = 0.5\nside_margin_um = 500"),
+            "sections.side_margin_um",
+        ),
+        (
+            base.replace("spacing_um = 0.5", "spacing_um = 0.5\naxis = \"w\""),
+            "axis",
+        ),
+        (
+            base.replace(
+                "fractions_um = [1.9, 4, 8, 16, 32, 50]",
+                "fractions_um = [4, 2]",
+            ),
+            "sections.fractions_um",
+        ),
+        (
+            base[..base.find("[sections]").unwrap()].to_string(),
+            "needs a [sections] table",
+        ),
+    ];
+    for (text, needle) in cases {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bad.toml");
+        std::fs::write(&path, &text).unwrap();
+        let o = spacepack(&[
+            "-q",
+            "sections",
+            &path.display().to_string(),
+            "--out",
+            &dir.path().join("out").display().to_string(),
+            "--set",
+            "mix.particles=200",
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{needle}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{needle}: {}", stderr(&o));
+    }
+}
