@@ -577,7 +577,7 @@ fn write_plots(out: &Path, p: &Profile, t: &SectionsTable) -> Result<Vec<String>
                     }),
                 ],
                 reference_y: p.bulk.bond_capacity(),
-                y_range: capped(p.bulk.bond_capacity(), 4.0),
+                y_range: None,
             },
         ),
         (
