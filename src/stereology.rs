@@ -1406,8 +1406,8 @@ mod tests {
             .collect();
         let prof = analyse(&packing(edge, &s), &settings(0.25, 0.125)).unwrap();
         let b = &prof.bulk;
-        let vv = 1.0 - (-nv as f64).exp();
-        let sv = n * 4.0 * PI * (-nv as f64).exp();
+        let vv = 1.0 - (-nv).exp();
+        let sv = n * 4.0 * PI * (-nv).exp();
         assert!(
             (b.area_fraction().unwrap() - vv).abs() < 0.01,
             "{:?} vs {vv}",
