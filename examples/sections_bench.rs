@@ -1,7 +1,7 @@
 //! Benchmark of the sections stage (release build, not a test):
 //! `cargo run --release --example sections_bench [-- THREADS]` (default 2 threads).
 //!
-//! Packs 10,000 PCA particles by RSA (w/c 0.5, untimed), then times `stereology::analyse` with every
+//! Packs the 10,000 PCA particles of scenes/pca-wc030.toml by RSA (w/c 0.30, untimed), then times `stereology::analyse` with every
 //! quantity (exact sections, per-fraction unions, slabs, point counts, line intercepts) for 1,000 planes
 //! (500 folded distances × 2 walls) and for 2,000 planes, the ITZ table, and one 1000 × 1000 px section
 //! image and thin-section image each (PNG written).
@@ -22,7 +22,7 @@ fn main() {
         .build_global()
         .unwrap();
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/pca-wc030.toml");
-    let loaded = scene::load(Some(&path), &["mix.water_cement=0.5".into()]).unwrap();
+    let loaded = scene::load(Some(&path), &[]).unwrap();
     let mix = pack::sample_mix(&loaded).unwrap();
     let t = Instant::now();
     let packing = rsa::pack(
