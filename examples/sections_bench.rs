@@ -1,10 +1,10 @@
 //! Benchmark of the sections stage (release build, not a test):
 //! `cargo run --release --example sections_bench [-- THREADS]` (default 2 threads).
 //!
-//! Packs the 10,000 PCA particles of scenes/pca-wc030.toml by RSA (w/c 0.30, untimed), then times `stereology::analyse` with every
-//! quantity (exact sections, per-fraction unions, slabs, point counts, line intercepts) for 1,000 planes
-//! (500 folded distances × 2 walls) and for 2,000 planes, the ITZ table, and one 1000 × 1000 px section
-//! image and thin-section image each (PNG written).
+//! Packs the 10,000 PCA particles of scenes/pca-wc030.toml by RSA (w/c 0.30, untimed), then times
+//! `stereology::analyse` with every quantity (exact sections, per-fraction unions, slabs, point counts,
+//! line intercepts) plus the ITZ table for 1,000 planes (500 folded distances × 2 walls) and for 2,000
+//! planes, and one 1000 px section image and thin-section image each (PNG written).
 
 use std::time::Instant;
 
