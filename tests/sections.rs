@@ -195,3 +195,29 @@ fn bad_sections_input_names_the_key_and_exits_2() {
         assert!(stderr(&o).contains(needle), "{needle}: {}", stderr(&o));
     }
 }
+
+#[test]
+fn profiles_do_not_depend_on_the_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |threads: &str| {
+        let out = dir.path().join(threads);
+        let o = spacepack(&[
+            "-q",
+            "--threads",
+            threads,
+            "sections",
+            "scenes/quickstart.toml",
+            "--out",
+            &out.display().to_string(),
+            "--set",
+            "mix.particles=300",
+            "--set",
+            "sections.image_at_um=[]",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(!out.join("section_2um.png").exists());
+        ["profile.csv", "profile_fractions.csv", "itz_thickness.csv"]
+            .map(|f| std::fs::read(out.join(f)).unwrap())
+    };
+    assert_eq!(run("1"), run("2"));
+}
