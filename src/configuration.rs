@@ -142,7 +142,8 @@ fn axis_index(axis: &str) -> Option<usize> {
     ["x", "y", "z"].iter().position(|a| *a == axis)
 }
 
-/// Size-fraction edges: given, or a factor 2 apart from the smallest to the largest diameter.
+/// Size-fraction edges: given, or a factor 2 apart from the smallest to the largest diameter (the
+/// stereology stage's rule, [`crate::stereology::doubling_fractions`]).
 pub fn fraction_edges(given: Option<&[f64]>, packing: &Packing) -> Vec<f64> {
     if let Some(f) = given {
         return f.to_vec();
@@ -157,12 +158,7 @@ pub fn fraction_edges(given: Option<&[f64]>, packing: &Packing) -> Vec<f64> {
         .iter()
         .map(|s| 2.0 * s.radius)
         .fold(0.0, f64::max);
-    let mut edges = vec![d_min];
-    while edges[edges.len() - 1] * 2.0 < d_max {
-        edges.push(edges[edges.len() - 1] * 2.0);
-    }
-    edges.push(d_max);
-    edges
+    crate::stereology::doubling_fractions(d_min, d_max)
 }
 
 /// Index of the fraction holding diameter d (the last fraction includes its upper edge).

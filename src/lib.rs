@@ -27,7 +27,10 @@ pub mod progress;
 pub mod psd;
 pub mod rsa;
 pub mod scene;
+pub mod section_image;
+pub mod sections;
 pub mod slurm;
+pub mod stereology;
 pub mod study;
 pub mod tessellation;
 

@@ -65,6 +65,14 @@ enum Command {
         #[command(flatten)]
         args: SceneArgs,
     },
+    /// Pack and section: the packing stage, then the serial sections ([sections]; defaults when absent).
+    Sections {
+        scene: PathBuf,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        args: SceneArgs,
+    },
     /// Pack (or read) the scene's packing and hydrate it ([hydration] table; defaults when absent).
     Hydrate {
         scene: PathBuf,
@@ -170,6 +178,9 @@ fn execute(command: Command) -> anyhow::Result<()> {
         Command::Pack { scene, out, args } => run_stages(Some(&scene), out, &args, Some(&["pack"])),
         Command::Configuration { scene, out, args } => {
             run_stages(Some(&scene), out, &args, Some(&["pack", "configuration"]))
+        }
+        Command::Sections { scene, out, args } => {
+            run_stages(Some(&scene), out, &args, Some(&["pack", "sections"]))
         }
         Command::Hydrate { scene, out, args } => {
             run_stages(Some(&scene), out, &args, Some(&["pack", "hydration"]))

@@ -32,6 +32,7 @@ pub trait Stage: Sync {
 pub const STAGES: &[&dyn Stage] = &[
     &crate::pack::PackStage,
     &crate::configuration::ConfigurationStage,
+    &crate::sections::SectionsStage,
     &crate::hydrate::HydrationStage, // [hydration]
 ];
 

@@ -60,6 +60,9 @@ pub struct Scene {
     /// `[hydration]`: hydrate the packing (see [`crate::hydration::Hydration`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hydration: Option<crate::hydration::Hydration>,
+    /// `[sections]`: serial sections parallel to the interface (the ITZ profiles).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sections: Option<crate::sections::SectionsTable>,
 }
 
 /// The kind of size distribution.
@@ -417,6 +420,9 @@ fn validate(l: &LoadedScene) -> Result<()> {
     }
     if let Some(h) = &s.hydration {
         crate::hydration::validate(h, l)?;
+    }
+    if let Some(sections) = &s.sections {
+        sections.validate(l)?;
     }
     if s.pack.method != Method::Rsa && s.pack.max_attempts.is_some() {
         return Err(l.value_error(
