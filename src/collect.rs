@@ -446,7 +446,7 @@ fn plot_profiles(
         else {
             continue;
         };
-        let (Some(lo), Some(hi)) = (column(t, "fraction_min_um"), column(t, "fraction_max_um"))
+        let (Some(lo), Some(hi)) = (column(t, "d_from_um"), column(t, "d_to_um"))
         else {
             continue;
         };

@@ -413,10 +413,10 @@ impl Quantity {
         }
     }
 
-    /// Name of the normalised column (`*_norm`, with the `_um` unit suffix dropped: it is dimensionless).
+    /// Name of the normalised column: the column's name with `_norm` appended (the ratio itself is
+    /// dimensionless: `mean_free_path_um_norm` is λ / bulk λ).
     pub fn norm_name(self, fractions: &[(f64, f64)]) -> String {
-        let n = self.name(fractions);
-        format!("{}_norm", n.strip_suffix("_um").unwrap_or(&n))
+        format!("{}_norm", self.name(fractions))
     }
 
     pub fn of(self, row: &Row) -> Option<f64> {

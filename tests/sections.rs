@@ -22,9 +22,9 @@ fn manifest(out: &Path) -> serde_json::Value {
 
 const PROFILE_HEADER: &str = "distance_um,planes,particle_sections,area_fraction,perimeter_density,\
 surface_density,mean_free_path_um,bond_capacity,area_fraction_norm,perimeter_density_norm,\
-surface_density_norm,mean_free_path_norm,bond_capacity_norm,slab_from_um,slab_to_um,\
+surface_density_norm,mean_free_path_um_norm,bond_capacity_norm,slab_from_um,slab_to_um,\
 slab_volume_fraction,slab_surface_density,slab_mean_free_path_um,slab_volume_fraction_norm,\
-slab_surface_density_norm,slab_mean_free_path_norm,surface_density_ratio,points,point_fraction,\
+slab_surface_density_norm,slab_mean_free_path_um_norm,surface_density_ratio,points,point_fraction,\
 line_length_um,intercepts,intercept_density,lineal_fraction,mean_free_path_sampled_um";
 
 #[test]
