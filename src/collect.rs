@@ -446,8 +446,7 @@ fn plot_profiles(
         else {
             continue;
         };
-        let (Some(lo), Some(hi)) = (column(t, "d_from_um"), column(t, "d_to_um"))
-        else {
+        let (Some(lo), Some(hi)) = (column(t, "d_from_um"), column(t, "d_to_um")) else {
             continue;
         };
         let mut by_fraction: BTreeMap<(String, String), Table> = BTreeMap::new();

@@ -7,7 +7,9 @@
 //!   of cement), `cement`, `gel`, `water`, `air` (volume fractions of the box, summing to 1),
 //!   `free_water_left` (free water over the initial water), `omega1_mean`, `omega2_mean`, `omega3_mean`
 //!   (free-surface fractions averaged over the particles with cement left), `n_diffusion` (particles with
-//!   cement left whose gel is at least δtr thick: in diffusion control).
+//!   cement left whose gel is at least δtr thick: in diffusion control), `gel_contact_area_density` (µm²/µm³:
+//!   the area where neighbouring gel shells meet per box volume, [`crate::hydration::Model::gel_contact_area`];
+//!   the seed's strength proxy, section 3.3).
 //! * `hydrated_<t>h.csv` at each snapshot: `id,x,y,z,r_in,r_out,r_fw` (µm).
 //! * `section_<t>h.png` at each snapshot: the phase map of the plane z = section_z of the box (Fig. 10).
 //! * `pore_connectivity.csv`: one row per snapshot (see [`crate::microstructure`]).
@@ -183,12 +185,12 @@ fn write_snapshot(
 
 fn write_rows(path: &std::path::Path, rows: &[Row]) -> Result<()> {
     let mut text = String::from(
-        "time_h,alpha,cement,gel,water,air,free_water_left,omega1_mean,omega2_mean,omega3_mean,n_diffusion\n",
+        "time_h,alpha,cement,gel,water,air,free_water_left,omega1_mean,omega2_mean,omega3_mean,n_diffusion,gel_contact_area_density\n",
     );
     for r in rows {
         writeln!(
             text,
-            "{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
             r.time_h,
             r.alpha,
             r.cement,
@@ -199,7 +201,8 @@ fn write_rows(path: &std::path::Path, rows: &[Row]) -> Result<()> {
             r.omega1_mean,
             r.omega2_mean,
             r.omega3_mean,
-            r.n_diffusion
+            r.n_diffusion,
+            r.gel_contact_area_density
         )
         .expect("writing to a String cannot fail");
     }

@@ -332,6 +332,79 @@ pub struct Row {
     pub omega2_mean: f64,
     pub omega3_mean: f64,
     pub n_diffusion: usize,
+    /// Area of the discs where neighbouring gel shells (r_out) meet, less what third shells cover, per
+    /// box volume (µm²/µm³): the seed's strength proxy (section 3.3).
+    pub gel_contact_area_density: f64,
+}
+
+/// Sample points on a contact disc that a third gel shell reaches.
+pub const DISC_SAMPLES: usize = 64;
+
+/// π (3 − √5): successive sunflower points turn by this angle.
+const GOLDEN_ANGLE: f64 = 2.399_963_229_728_653;
+
+/// Two unit vectors orthogonal to the unit vector u and to each other.
+fn orthonormal_pair(u: [f64; 3]) -> ([f64; 3], [f64; 3]) {
+    let helper = if u[0].abs() < 0.9 {
+        [1.0, 0.0, 0.0]
+    } else {
+        [0.0, 1.0, 0.0]
+    };
+    let cross = |a: [f64; 3], b: [f64; 3]| {
+        [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ]
+    };
+    let e1 = cross(u, helper);
+    let n = (e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]).sqrt();
+    let e1 = e1.map(|v| v / n);
+    (e1, cross(u, e1))
+}
+
+/// Area (µm²) of the disc where spheres i and j (centres `c`, radii `r`) meet, less the share inside any
+/// of the `candidates` (which must include every sphere that reaches the disc); 0 when they do not meet.
+fn contact_disc(c: &[[f64; 3]], r: &[f64], i: usize, j: usize, candidates: &[u32]) -> f64 {
+    let u = [0, 1, 2].map(|k| c[j][k] - c[i][k]);
+    let d = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+    if d >= r[i] + r[j] || d <= (r[i] - r[j]).abs() {
+        return 0.0;
+    }
+    let x = (d * d + r[i] * r[i] - r[j] * r[j]) / (2.0 * d);
+    let a2 = r[i] * r[i] - x * x;
+    if a2 <= 0.0 {
+        return 0.0;
+    }
+    let a = a2.sqrt();
+    let u = u.map(|v| v / d);
+    let p = [0, 1, 2].map(|k| c[i][k] + x * u[k]);
+    let thirds: Vec<usize> = candidates
+        .iter()
+        .map(|&k| k as usize)
+        .filter(|&k| {
+            k != i && k != j && {
+                let e2: f64 = (0..3).map(|m| (c[k][m] - p[m]).powi(2)).sum();
+                e2 < (r[k] + a) * (r[k] + a)
+            }
+        })
+        .collect();
+    let disc = std::f64::consts::PI * a2;
+    if thirds.is_empty() {
+        return disc;
+    }
+    let (e1, e2) = orthonormal_pair(u);
+    let free = (0..DISC_SAMPLES)
+        .filter(|&s| {
+            let rho = a * ((s as f64 + 0.5) / DISC_SAMPLES as f64).sqrt();
+            let (sn, cs) = (s as f64 * GOLDEN_ANGLE).sin_cos();
+            let q = [0, 1, 2].map(|m| p[m] + rho * (cs * e1[m] + sn * e2[m]));
+            thirds
+                .iter()
+                .all(|&k| (0..3).map(|m| (q[m] - c[k][m]).powi(2)).sum::<f64>() >= r[k] * r[k])
+        })
+        .count();
+    disc * free as f64 / DISC_SAMPLES as f64
 }
 
 /// The state of a hydrating packing.
@@ -470,7 +543,29 @@ impl Model {
             omega2_mean: mean(1),
             omega3_mean: mean(2),
             n_diffusion,
+            gel_contact_area_density: self.gel_contact_area() / v,
         }
+    }
+
+    /// Total area (µm²) of the contact discs between gel shells. Two shells r_i, r_j at centre distance D
+    /// (|r_i − r_j| < D < r_i + r_j) meet in a circle of radius a, a² = r_i² − x², x = (D² + r_i² − r_j²)/(2D),
+    /// at distance x from centre i: its disc, π a², is their contact. Where a third shell reaches the disc
+    /// (its centre within r_k + a of the disc's centre) the disc is sampled at [`DISC_SAMPLES`] sunflower
+    /// points and only the share outside every third shell counts (an approximation, exact as the samples
+    /// grow); other discs count exactly. Third shells that reach a disc are among particle i's neighbours.
+    pub fn gel_contact_area(&self) -> f64 {
+        let nb = &self.neighbours;
+        let per_particle: Vec<f64> = (0..self.centres.len())
+            .into_par_iter()
+            .map(|i| {
+                let list = &nb.list[nb.start[i]..nb.start[i + 1]];
+                list.iter()
+                    .filter(|&&j| j as usize > i)
+                    .map(|&j| contact_disc(&self.centres, &self.r_out, i, j as usize, list))
+                    .sum::<f64>()
+            })
+            .collect();
+        per_particle.iter().sum()
     }
 
     /// Advances by `dt` hours: the three-step update of section 2.6, then the new free-surface fractions.
@@ -692,6 +787,80 @@ mod tests {
         let k = history.iter().position(|h| h.1 >= target).unwrap();
         let (a, b) = (history[k - 1], history[k]);
         a.0 + (target - a.1) / (b.1 - a.1) * (b.0 - a.0)
+    }
+
+    /// A model of the given spheres (centre, radius) in a 100 µm box with r_out set to `shell`.
+    fn shells(spheres: &[([f64; 3], f64)], shell: &[f64]) -> Model {
+        let packing = Packing {
+            box_min: [0.0; 3],
+            box_max: [100.0; 3],
+            spheres: spheres
+                .iter()
+                .enumerate()
+                .map(|(i, &(center, radius))| Sphere {
+                    id: i as u64,
+                    center,
+                    radius,
+                })
+                .collect(),
+        };
+        let mut m = Model::new(&packing, params(0.05, Curing::Sealed, 1), 1).unwrap();
+        m.r_out = shell.to_vec();
+        m.r_fw = shell.to_vec();
+        m.rebuild_neighbours();
+        m
+    }
+
+    #[test]
+    fn two_gel_shells_meet_in_a_disc_of_exact_area() {
+        // Shells of 6 and 5 µm at D = 8: x = (64 + 36 − 25)/16 = 4.6875, a² = 36 − x².
+        let m = shells(
+            &[([40.0, 50.0, 50.0], 4.0), ([48.0, 50.0, 50.0], 3.0)],
+            &[6.0, 5.0],
+        );
+        let x: f64 = 75.0 / 16.0;
+        let exact = std::f64::consts::PI * (36.0 - x * x);
+        assert!((m.gel_contact_area() - exact).abs() < 1e-9);
+        assert!((m.row().gel_contact_area_density - exact / 1.0e6).abs() < 1e-15);
+        // Apart, or one shell inside the other: no contact disc.
+        assert_eq!(
+            shells(
+                &[([40.0, 50.0, 50.0], 4.0), ([52.0, 50.0, 50.0], 3.0)],
+                &[6.0, 5.0]
+            )
+            .gel_contact_area(),
+            0.0
+        );
+        assert_eq!(
+            shells(
+                &[([40.0, 50.0, 50.0], 4.0), ([41.0, 50.0, 50.0], 1.0)],
+                &[6.0, 2.0]
+            )
+            .gel_contact_area(),
+            0.0
+        );
+    }
+
+    #[test]
+    fn a_third_shell_takes_its_share_of_a_contact_disc() {
+        // Equal shells of 5 at D = 6 meet in a disc of radius 4 in the plane x = 43. A third shell of radius
+        // 20 centred 20 µm beyond the disc's centre along y covers nearly the half y > 0 of it: the area of
+        // the disc inside that circle, by the exact circle–circle lens of radii 4 and 20 at distance 20.
+        let c = [[40.0, 50.0, 50.0], [46.0, 50.0, 50.0], [43.0, 70.0, 50.0]];
+        let r = [5.0, 5.0, 20.0];
+        let disc = std::f64::consts::PI * 16.0;
+        assert!((contact_disc(&c, &r, 0, 1, &[]) - disc).abs() < 1e-9);
+        let lens = |r1: f64, r2: f64, d: f64| {
+            let a1 = ((d * d + r1 * r1 - r2 * r2) / (2.0 * d * r1)).acos();
+            let a2 = ((d * d + r2 * r2 - r1 * r1) / (2.0 * d * r2)).acos();
+            r1 * r1 * (a1 - a1.sin() * a1.cos()) + r2 * r2 * (a2 - a2.sin() * a2.cos())
+        };
+        let exact = disc - lens(4.0, 20.0, 20.0);
+        let sampled = contact_disc(&c, &r, 0, 1, &[2]);
+        assert!((sampled / exact - 1.0).abs() < 0.05, "{sampled} vs {exact}");
+        // A shell that swallows the disc leaves nothing.
+        let big = [5.0, 5.0, 30.0];
+        assert_eq!(contact_disc(&c, &big, 0, 1, &[2]), 0.0);
     }
 
     #[test]
