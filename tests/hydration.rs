@@ -57,13 +57,15 @@ fn hydrate_writes_the_series_snapshots_images_and_pores() {
     let mut lines = text.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "time_h,alpha,cement,gel,water,air,free_water_left,omega1_mean,omega2_mean,omega3_mean,n_diffusion"
+        "time_h,alpha,cement,gel,water,air,free_water_left,omega1_mean,omega2_mean,omega3_mean,n_diffusion,gel_contact_area_density"
     );
     let rows: Vec<Vec<f64>> = lines
         .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
         .collect();
     let (first, last) = (&rows[0], rows.last().unwrap());
     assert_eq!((first[0], first[1]), (0.0, 0.0));
+    // The gel shells grow into each other: their contact area rises from its packed value.
+    assert!(last[11] > first[11], "{first:?} {last:?}");
     assert_eq!(last[0], 2000.0);
     let mut previous = -1.0;
     for r in &rows {
