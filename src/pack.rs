@@ -72,6 +72,10 @@ pub fn psd_report(scene: &LoadedScene) -> Result<(PsdReport, Option<MixSample>)>
         let d: Vec<f64> = p.spheres.iter().map(|s| 2.0 * s.radius).collect();
         return Ok((psd::report(&psd, &d, density), None));
     }
+    if scene.scene.pack.method == Method::Settle {
+        let d = psd.sample(scene.mix()?.particles);
+        return Ok((psd::report(&psd, &d, density), None));
+    }
     let mix = sample_mix(scene)?;
     Ok((psd::report(&psd, &mix.diameters, density), Some(mix)))
 }
@@ -131,6 +135,13 @@ impl Stage for PackStage {
                     "rsa_attempts_mean": total as f64 / result.attempts.len() as f64,
                 });
                 result.packing
+            }
+            Method::Compaction | Method::Settle => {
+                let (report, _) = psd_report(scene)?;
+                write_psd_csv(&ctx.out.join("psd.csv"), &report)?;
+                let run = crate::compaction::run(scene, &ctx.out)?;
+                extra = json!({ "psd": report, "dynamics": run.manifest });
+                run.packing
             }
         };
         let diagnostics = diagnose(&packing, CONTACT_TOLERANCE_REL);

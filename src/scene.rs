@@ -112,6 +112,10 @@ pub enum Method {
     Rsa,
     /// Read an existing packing file.
     File,
+    /// Dynamic compaction by shrinking walls (rapier3d); see [`crate::compaction`].
+    Compaction,
+    /// Gravity settling into an open box (rapier3d); see [`crate::compaction`].
+    Settle,
 }
 
 impl Method {
@@ -119,6 +123,8 @@ impl Method {
         match self {
             Method::Rsa => "rsa",
             Method::File => "file",
+            Method::Compaction => "compaction",
+            Method::Settle => "settle",
         }
     }
 }
@@ -139,6 +145,46 @@ pub struct Pack {
     /// rsa: random positions tried per particle before RSA gives up (default 100000).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_attempts: Option<u64>,
+    /// compaction, settle: coefficient of restitution of every contact (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub restitution: Option<f64>,
+    /// compaction, settle: Coulomb friction coefficient (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub friction: Option<f64>,
+    /// compaction, settle: linear velocity damping, 1/s (default 0.5).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub linear_damping: Option<f64>,
+    /// compaction, settle: angular velocity damping, 1/s (default 0.5).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub angular_damping: Option<f64>,
+    /// compaction, settle: gravity, µm/s² (default [0, 0, 0] for compaction, [0, 0, -9.81e6] for settle).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gravity_um_s2: Option<[f64; 3]>,
+    /// compaction: φ of the dilute random start (default 0.1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_volume_fraction: Option<f64>,
+    /// compaction, settle: time step, s (default 1/60 for compaction; 0.05·√(r_min/|g|) for settle).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dt: Option<f64>,
+    /// compaction, settle: rapier solver iterations per step (default 4).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solver_iterations: Option<usize>,
+    /// compaction: wall travel per step as a fraction of the smallest radius, or "adaptive" (default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shrink_rate: Option<crate::compaction::ShrinkRate>,
+    /// compaction, settle: allowed overlap relative to the smaller radius at export (default 0.01).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_overlap: Option<f64>,
+    /// compaction, settle: kinetic-energy tolerance of the final relaxation (default 1e-8; see compaction).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub relax_kinetic_energy: Option<f64>,
+    /// compaction, settle: "uniform" (equal masses, default for compaction) or "physical" (∝ r³, default
+    /// for settle).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mass_model: Option<crate::compaction::MassModel>,
+    /// settle: the container [x, y, z] in µm (open at the top).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub box_um: Option<[f64; 3]>,
 }
 
 /// A scene with where it came from.
@@ -344,7 +390,8 @@ fn validate(l: &LoadedScene) -> Result<()> {
                 ));
             }
         }
-        Method::Rsa => {
+        Method::Settle => crate::compaction::validate_settle_mix(l)?,
+        Method::Rsa | Method::Compaction => {
             let mix = l.mix()?;
             if mix.particles == 0 {
                 return Err(l.value_error("mix.particles", "must be at least 1"));
@@ -390,6 +437,7 @@ fn validate(l: &LoadedScene) -> Result<()> {
             "is only used with pack.method = \"rsa\"",
         ));
     }
+    crate::compaction::validate_keys(l)?;
     Ok(())
 }
 
