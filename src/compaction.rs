@@ -34,8 +34,10 @@
 //! done when K·dt²/r_min² ≤ `relax_kinetic_energy`, i.e. the rms displacement per step is below
 //! √(2·tolerance) r_min (1.4e-4 r_min for the default 1e-8).
 //!
-//! **Time step.** After each step the largest displacement max|v|·dt is compared with r_min/2; if larger,
-//! dt is halved (recorded in the manifest), so no sphere can pass through another and CCD stays off.
+//! **Time step.** Before each step the largest displacement max|v|·dt is compared with r_min/2: dt is halved
+//! while it is larger and doubled back towards the scene's dt while it is below r_min/8 (the halvings and
+//! the shortest dt go to the manifest), so no sphere can pass through another and CCD stays off. The wall
+//! travel per step scales with dt/`dt`, so the wall speed is kept.
 //!
 //! **Failures** (exit code 1, `Error::Run{stage: "compaction"}`, with the step): a sphere centre outside
 //! the walls, a non-finite position or velocity, a target above the jamming density (the walls held for
@@ -76,7 +78,7 @@ pub const MAX_HOLD_STEPS: u64 = 5000;
 /// A fixed shrink rate fails when the overlap exceeds this (relative to the smaller radius).
 pub const FIXED_RATE_OVERLAP_LIMIT: f64 = 0.5;
 /// Largest number of time-step halvings.
-pub const MAX_DT_HALVINGS: u32 = 10;
+pub const MAX_DT_HALVINGS: u32 = 40;
 
 /// `pack.shrink_rate`: a fixed wall travel per step (fraction of r_min) or `"adaptive"`.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
@@ -409,6 +411,8 @@ struct Sim {
     wall_thickness: f64,
     dt: f64,
     dt_halvings: u32,
+    /// The shortest dt used, s.
+    dt_min: f64,
     masses: Vec<f64>,
 }
 
@@ -443,6 +447,7 @@ impl Sim {
             wall_thickness: 2.0 * r_max,
             dt,
             dt_halvings: 0,
+            dt_min: dt,
             masses: Vec::with_capacity(spheres.len()),
         };
         sim.set_dt(dt);
@@ -549,10 +554,36 @@ impl Sim {
         }
     }
 
-    /// One step, then the checks: finite state, every centre inside [lo, hi], the dt rule.
-    fn step(&mut self, step: u64, lo: [f64; 3], hi: [f64; 3]) -> Result<StepState> {
+    /// The time-step rule, then one step, then the checks (finite state, every centre inside [lo, hi]).
+    /// dt is halved while max|v|·dt > r_min/2 and doubled back (never above `dt_max`, the scene's dt)
+    /// while max|v|·dt < r_min/8.
+    fn step(&mut self, step: u64, lo: [f64; 3], hi: [f64; 3], dt_max: f64) -> Result<StepState> {
+        let vmax = self
+            .balls
+            .iter()
+            .map(|&h| self.world.bodies[h].linvel().length() as f64)
+            .fold(0.0, f64::max);
+        while vmax * self.dt > 0.5 * self.r_min {
+            if self.dt_halvings == MAX_DT_HALVINGS {
+                return Err(fail(
+                    step,
+                    format!(
+                        "a sphere moves {:.3} r_min per step even after {MAX_DT_HALVINGS} halvings of dt (now {:.3e} s): the motion is unstable",
+                        vmax * self.dt / self.r_min,
+                        self.dt
+                    ),
+                ));
+            }
+            self.set_dt(0.5 * self.dt);
+            self.dt_halvings += 1;
+            tracing::debug!("step {step}: dt halved to {:.3e} s", self.dt);
+        }
+        if self.dt < dt_max && vmax * 2.0 * self.dt < 0.25 * self.r_min {
+            self.set_dt((2.0 * self.dt).min(dt_max));
+        }
+        self.dt_min = self.dt_min.min(self.dt);
         self.world.step();
-        let (mut e, mut m, mut vmax) = (0.0, 0.0, 0.0f64);
+        let (mut e, mut m) = (0.0, 0.0);
         for (i, &h) in self.balls.iter().enumerate() {
             let b = &self.world.bodies[h];
             let x = b.translation();
@@ -581,25 +612,8 @@ impl Sim {
                     ));
                 }
             }
-            let v2 = v.length_squared() as f64;
-            e += 0.5 * self.masses[i] * v2;
+            e += 0.5 * self.masses[i] * v.length_squared() as f64;
             m += self.masses[i];
-            vmax = vmax.max(v2.sqrt());
-        }
-        if vmax * self.dt > 0.5 * self.r_min {
-            if self.dt_halvings == MAX_DT_HALVINGS {
-                return Err(fail(
-                    step,
-                    format!(
-                        "a sphere moves {:.3} r_min per step even after {MAX_DT_HALVINGS} halvings of dt (now {:.3e} s): the motion is unstable",
-                        vmax * self.dt / self.r_min,
-                        self.dt
-                    ),
-                ));
-            }
-            self.set_dt(0.5 * self.dt);
-            self.dt_halvings += 1;
-            tracing::debug!("step {step}: dt halved to {:.3e} s", self.dt);
         }
         Ok(StepState {
             kinetic_energy: if m > 0.0 { e / m } else { 0.0 },
@@ -739,6 +753,8 @@ pub fn compact(
     let (mut h, mut f, mut held) = (h0, 1.0f64, 0u64);
     let mut step = 0u64;
     let mut hold_start: Option<u64> = None;
+    // The smallest overlap of the hold and its step: a hold that stops improving is jammed.
+    let mut best = (f64::INFINITY, 0u64);
     let mut compress_time = 0.0;
     let offset = [h_target; 3];
     let final_diag = loop {
@@ -749,10 +765,11 @@ pub fn compact(
                 ShrinkRate::Fixed(r) => r,
                 ShrinkRate::Schedule(Schedule::Adaptive) => f * adaptive_rate(phi, target),
             };
-            h = (h - rate * r_min).max(h_target);
+            // Per step at the scene's dt: a halved dt halves the travel, keeping the wall speed.
+            h = (h - rate * r_min * sim.dt / dt).max(h_target);
             sim.move_walls(h);
         }
-        let state = sim.step(step, [-h; 3], [h; 3])?;
+        let state = sim.step(step, [-h; 3], [h; 3], dt)?;
         progress.set(step);
         let reached = hold_start.is_none() && h <= h_target;
         if step % CHECK_EVERY != 0 && !reached {
@@ -825,6 +842,18 @@ pub fn compact(
                 if ke <= settings.relax_kinetic_energy && worst <= settings.max_overlap {
                     break diag;
                 }
+                if worst < 0.99 * best.0 {
+                    best = (worst, step);
+                }
+                if worst > settings.max_overlap && step - best.1 >= JAM_HOLD_STEPS {
+                    return Err(fail(
+                        step,
+                        format!(
+                            "jammed at the target φ = {target:.4}: with the walls held the overlap has stayed at {worst:.4} of the smaller radius for {JAM_HOLD_STEPS} steps (tolerance {}, coordination {:.2}). The target is above the jamming density of this mix in this box (random close packing of equal spheres is ≈ 0.64; walls lower it in small boxes): lower it or use more particles",
+                            settings.max_overlap, diag.coordination
+                        ),
+                    ));
+                }
                 if step - s0 >= MAX_HOLD_STEPS {
                     return Err(fail(
                         step,
@@ -844,6 +873,7 @@ pub fn compact(
         "settings": settings,
         "length_unit_um": r_min,
         "dt_final_s": sim.dt,
+        "dt_min_s": sim.dt_min,
         "dt_halvings": sim.dt_halvings,
         "initial_speed_um_s": v0,
         "box_edge_start_um": 2.0 * h0,
@@ -933,7 +963,7 @@ pub fn settle(
     let final_diag = loop {
         step += 1;
         time += sim.dt;
-        let state = sim.step(step, [0.0; 3], b)?;
+        let state = sim.step(step, [0.0; 3], b, dt)?;
         progress.set(step);
         if step % CHECK_EVERY != 0 {
             continue;
@@ -985,6 +1015,7 @@ pub fn settle(
         "length_unit_um": r_min,
         "dt_start_s": dt,
         "dt_final_s": sim.dt,
+        "dt_min_s": sim.dt_min,
         "dt_halvings": sim.dt_halvings,
         "steps": step,
         "simulated_time_s": time,
@@ -1100,5 +1131,244 @@ mod tests {
         assert!((adaptive_rate(0.1, 0.5) - 0.3).abs() < 1e-15);
         assert!((adaptive_rate(0.5, 0.5) - 0.02).abs() < 1e-15);
         assert!((adaptive_rate(0.4, 0.5) - 0.16).abs() < 1e-15);
+    }
+
+    fn defaults() -> Settings {
+        Settings {
+            restitution: 0.0,
+            friction: 0.0,
+            linear_damping: 0.5,
+            angular_damping: 0.5,
+            gravity_um_s2: [0.0; 3],
+            initial_volume_fraction: 0.1,
+            dt: Some(DEFAULT_DT),
+            solver_iterations: 4,
+            shrink_rate: ShrinkRate::Schedule(Schedule::Adaptive),
+            max_overlap: 0.01,
+            relax_kinetic_energy: 1e-8,
+            mass_model: MassModel::Uniform,
+        }
+    }
+
+    fn edge_for(d: &[f64], phi: f64) -> f64 {
+        let v: f64 = d.iter().map(|d| std::f64::consts::PI / 6.0 * d.powi(3)).sum();
+        (v / phi).cbrt()
+    }
+
+    /// Compacts to φ and checks the export: every sphere inside the box (centre inside, wall penetration
+    /// and pair overlap within tolerance), the requested φ within 0.5 %.
+    fn compact_ok(d: &[f64], phi: f64, s: &Settings) -> (DynamicRun, Vec<Row>) {
+        let mut rows = Vec::new();
+        let run = compact(d, edge_for(d, phi), 3, s, &mut rows).unwrap();
+        let p = &run.packing;
+        assert_eq!(p.spheres.len(), d.len());
+        let diag = diagnose(p, 0.0);
+        assert!(diag.max_overlap_rel <= s.max_overlap, "{diag:?}");
+        assert!(diag.max_wall_penetration_rel <= s.max_overlap, "{diag:?}");
+        for sp in &p.spheres {
+            assert!((0..3).all(|k| sp.center[k] > p.box_min[k] && sp.center[k] < p.box_max[k]));
+        }
+        assert!((diag.volume_fraction_corrected - phi).abs() <= 0.005 * phi, "{diag:?}");
+        assert!(!rows.is_empty());
+        (run, rows)
+    }
+
+    fn pca(n: usize) -> Vec<f64> {
+        crate::psd::Psd::RosinRammler {
+            n: 1.3,
+            b: 0.0175,
+            d_min: 1.9,
+            d_max: 50.0,
+        }
+        .sample(n)
+    }
+
+    /// Sizes 2–8 µm, evenly spaced: a polydisperse mix whose largest sphere is small against the box.
+    fn mild(n: usize) -> Vec<f64> {
+        (0..n).map(|i| 2.0 + 6.0 * i as f64 / n as f64).collect()
+    }
+
+    #[test]
+    fn restitution_zero_and_one() {
+        let d = mild(200);
+        for e in [0.0, 1.0] {
+            let s = Settings {
+                restitution: e,
+                ..defaults()
+            };
+            compact_ok(&d, 0.5, &s);
+        }
+    }
+
+    #[test]
+    fn friction_zero_and_two() {
+        let d = mild(200);
+        for mu in [0.0, 2.0] {
+            let s = Settings {
+                friction: mu,
+                ..defaults()
+            };
+            let (run, _) = compact_ok(&d, 0.5, &s);
+            let off = run.manifest["switched_off"].to_string();
+            assert_eq!(off.contains("rotations"), mu == 0.0, "{off}");
+        }
+    }
+
+    #[test]
+    fn one_and_two_particles() {
+        compact_ok(&[10.0], 0.1, &defaults());
+        compact_ok(&[10.0, 4.0], 0.1, &defaults());
+        // A box smaller than the particle is refused up front.
+        let e = compact(&[10.0], 9.0, 1, &defaults(), &mut Vec::new()).unwrap_err();
+        assert_eq!(e.exit_code(), 1);
+        assert!(e.to_string().contains("not larger than the largest particle"), "{e}");
+    }
+
+    #[test]
+    fn size_ratios_26_and_100() {
+        for (big, small, n, phi) in [(26.0, 1.0, 1500, 0.3), (20.0, 0.2, 300, 0.27)] {
+            let mut d = vec![big];
+            d.extend(std::iter::repeat_n(small, n));
+            compact_ok(&d, phi, &defaults());
+        }
+    }
+
+    #[test]
+    fn pca_size_law_at_wc_020() {
+        // The PCA Rosin–Rammler law cut at 16 µm: 300 spheres of the full 1.9–50 µm law hold a sphere of
+        // some 27 µm in a 38 µm box, which jams geometrically (the full law is the ignored test below).
+        let phi = crate::scene::volume_fraction_from_wc(0.2, 3.1);
+        assert!((phi - 0.617).abs() < 1e-3);
+        let d = crate::psd::Psd::RosinRammler {
+            n: 1.3,
+            b: 0.0175,
+            d_min: 1.9,
+            d_max: 16.0,
+        }
+        .sample(800);
+        compact_ok(&d, phi, &defaults());
+    }
+
+    /// Heavy for the debug profile (2000 spheres): `cargo test --release -- --ignored`.
+    #[test]
+    #[ignore]
+    fn pca_at_wc_020() {
+        let phi = crate::scene::volume_fraction_from_wc(0.2, 3.1);
+        compact_ok(&pca(2000), phi, &defaults());
+    }
+
+    /// Peak and minimum of φ against the distance from the walls, in units of d.
+    fn wall_extrema(p: &Packing, d: f64) -> (f64, f64) {
+        let bin = d / 20.0;
+        let prof = wall_profile(p, bin, 40);
+        let at = |i: usize| (i as f64 + 0.5) * bin / d;
+        let peak = (0..16).max_by(|&a, &b| prof[a].total_cmp(&prof[b])).unwrap();
+        let valley = (peak + 1..30).min_by(|&a, &b| prof[a].total_cmp(&prof[b])).unwrap();
+        assert!(prof[valley] < prof[peak], "{prof:?}");
+        (at(peak), at(valley))
+    }
+
+    #[test]
+    fn the_wall_effect_of_a_dense_mono_packing() {
+        // 500 spheres fill a box of 7.4 d, where the looser wall layers hold the jamming point near φ = 0.57.
+        let d = vec![2.0; 500];
+        let (run, _) = compact_ok(&d, 0.55, &defaults());
+        let (peak, valley) = wall_extrema(&run.packing, 2.0);
+        assert!((peak - 0.5).abs() <= 0.1, "first peak at {peak} d");
+        assert!((valley - 1.0).abs() <= 0.2, "minimum at {valley} d");
+    }
+
+    /// Solid fraction of the cube lying `margin` inside the box, by voxels of edge `h` (the voxel
+    /// estimate converges as h → 0; d/16 gives about 0.1 %).
+    fn interior_fraction(p: &Packing, margin: f64, h: f64) -> f64 {
+        let lo = p.box_min[0] + margin;
+        let n = ((p.box_max[0] - margin - lo) / h) as usize;
+        let mut solid = vec![false; n * n * n];
+        let at = |i: usize| lo + (i as f64 + 0.5) * h;
+        for s in &p.spheres {
+            let range = |c: f64| {
+                let a = ((c - s.radius - lo) / h).floor().max(0.0) as usize;
+                let b = (((c + s.radius - lo) / h).ceil().max(0.0) as usize).min(n);
+                a..b
+            };
+            for i in range(s.center[0]) {
+                for j in range(s.center[1]) {
+                    for k in range(s.center[2]) {
+                        let r2 = (at(i) - s.center[0]).powi(2)
+                            + (at(j) - s.center[1]).powi(2)
+                            + (at(k) - s.center[2]).powi(2);
+                        if r2 <= s.radius * s.radius {
+                            solid[(i * n + j) * n + k] = true;
+                        }
+                    }
+                }
+            }
+        }
+        solid.iter().filter(|&&x| x).count() as f64 / solid.len() as f64
+    }
+
+    /// Heavy (4000 spheres, minutes in the debug profile): `cargo test --release -- --ignored`. The walls
+    /// lower the mean φ of a box a few tens of diameters wide (the first layers are looser, see the wall
+    /// effect test), so the bulk is measured 2 d inside the walls.
+    #[test]
+    #[ignore]
+    fn mono_frictionless_bulk_reaches_062() {
+        let d = vec![2.0; 4000];
+        let (run, _) = compact_ok(&d, 0.59, &defaults());
+        let bulk = interior_fraction(&run.packing, 4.0, 2.0 / 16.0);
+        assert!(bulk >= 0.62, "bulk φ {bulk}");
+        let (peak, valley) = wall_extrema(&run.packing, 2.0);
+        assert!((peak - 0.5).abs() <= 0.1 && (valley - 1.0).abs() <= 0.2, "{peak} {valley}");
+    }
+
+    #[test]
+    fn mono_at_070_is_unreachable_and_fails_in_bounded_time() {
+        let d = vec![2.0; 200];
+        let e = compact(&d, edge_for(&d, 0.70), 1, &defaults(), &mut Vec::new()).unwrap_err();
+        let text = e.to_string();
+        assert_eq!(e.exit_code(), 1);
+        assert!(text.starts_with("compaction: step ") && text.contains("jammed"), "{text}");
+        let fixed = Settings {
+            shrink_rate: ShrinkRate::Fixed(0.05),
+            ..defaults()
+        };
+        let e = compact(&d, edge_for(&d, 0.70), 1, &fixed, &mut Vec::new()).unwrap_err();
+        assert!(e.to_string().contains("jammed at the target"), "{e}");
+    }
+
+    #[test]
+    fn ten_times_the_default_dt_still_gives_a_valid_packing() {
+        let s = Settings {
+            dt: Some(10.0 * DEFAULT_DT),
+            ..defaults()
+        };
+        let (run, _) = compact_ok(&mild(200), 0.5, &s);
+        assert_eq!(run.manifest["settings"]["dt"], 10.0 * DEFAULT_DT);
+        // A thousand times the default: the speed rule halves dt until steps are short enough.
+        let s = Settings {
+            dt: Some(1e3 * DEFAULT_DT),
+            ..defaults()
+        };
+        let (run, _) = compact_ok(&mild(100), 0.4, &s);
+        assert!(run.manifest["dt_halvings"].as_u64().unwrap() > 0, "{}", run.manifest);
+    }
+
+    #[test]
+    fn settling_under_gravity_fills_the_floor() {
+        let d = vec![2000.0; 60];
+        let s = Settings {
+            gravity_um_s2: [0.0, 0.0, -9.81e6],
+            dt: None,
+            mass_model: MassModel::Physical,
+            ..defaults()
+        };
+        let mut rows = Vec::new();
+        let run = settle(&d, [10_000.0, 10_000.0, 20_000.0], 2, &s, &mut rows).unwrap();
+        let p = &run.packing;
+        let diag = diagnose(p, 0.0);
+        assert!(diag.max_overlap_rel <= 0.01 && diag.max_wall_penetration_rel <= 0.01, "{diag:?}");
+        // 60 spheres of 2 mm on a 1 cm² floor: a bed a few layers high, well below the pour.
+        let top = run.manifest["bed_height_um"].as_f64().unwrap();
+        assert!(top < 8_000.0 && top > 2_000.0, "{top}");
     }
 }

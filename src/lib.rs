@@ -9,6 +9,7 @@
 //! search, overlap diagnostics); [`rsa`] (static random sequential addition); [`scene`] (scene files);
 //! [`pack`] and [`pipeline`] (the stages of a run and the manifest); [`progress`].
 
+pub mod bench_pack;
 pub mod compaction;
 pub mod contacts;
 pub mod error;

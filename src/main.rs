@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
-use spacepack::{pack, pipeline, progress, scene};
+use spacepack::{bench_pack, pack, pipeline, progress, scene};
 
 #[derive(Parser)]
 #[command(
@@ -66,6 +66,22 @@ enum Command {
         #[command(flatten)]
         args: SceneArgs,
     },
+    /// Benchmark the dynamic packer (use a --release build): sweep pack keys one at a time and write
+    /// bench.csv (see README, "The dynamic packer").
+    #[command(hide = true)]
+    BenchPack {
+        scene: PathBuf,
+        #[arg(long, default_value = "out/bench-pack")]
+        out: PathBuf,
+        /// Particle counts, e.g. --particles 1000,10000.
+        #[arg(long, value_delimiter = ',', default_value = "10000")]
+        particles: Vec<usize>,
+        /// A swept key of [pack] with its values, e.g. --sweep dt=0.0333,0.0083 (repeatable).
+        #[arg(long)]
+        sweep: Vec<String>,
+        #[command(flatten)]
+        args: SceneArgs,
+    },
 }
 
 fn main() -> ExitCode {
@@ -107,6 +123,20 @@ fn execute(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Run { scene, out, args } => run_stages(scene.as_deref(), out, &args, None),
         Command::Pack { scene, out, args } => run_stages(Some(&scene), out, &args, Some(&["pack"])),
+        Command::BenchPack {
+            scene,
+            out,
+            particles,
+            sweep,
+            args,
+        } => {
+            println!(
+                "| N | setting | wall s | steps | ms/step | max overlap | mean overlap | φ error | contacts | status |"
+            );
+            println!("|---|---|---|---|---|---|---|---|---|---|");
+            bench_pack::run(&scene, &args.set, &particles, &sweep, &out)?;
+            Ok(())
+        }
         Command::Psd { scene, json, args } => {
             let loaded = scene::load(Some(&scene), &args.set)?;
             let (report, mix) = pack::psd_report(&loaded)?;
