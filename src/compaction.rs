@@ -17,8 +17,11 @@
 //!
 //! **Settling.** The spheres start by RSA in the container `box_um` = [X, Y, Z] (lower corner at the
 //! origin) at rest, and fall under `gravity_um_s2` onto a fixed floor between four fixed side walls; the
-//! top is open. The run ends when the kinetic criterion holds and the overlaps are within `max_overlap`,
-//! after at least the free-fall time √(2Z/|g|). The exported box is the container up to the bed height
+//! top is open. The bed is at rest when the kinetic criterion holds, after at least the free-fall time
+//! √(2Z/|g|); if the load then still presses contacts beyond `max_overlap` (rapier's soft contacts carry
+//! weight by overlapping), gravity is switched off and the structure relaxes, every sphere set at rest
+//! after each step so that only rapier's overlap correction moves them, until the overlaps are within
+//! `max_overlap` (the steps are in the manifest). The exported box is the container up to the bed height
 //! H = max(z_i + r_i). The bulk volume fraction is that of the slab 2 d_max ≤ z ≤ H − 2 d_max, from the exact
 //! volume of each sphere between two planes, [`slab_volume`].
 //!
@@ -620,6 +623,15 @@ impl Sim {
         })
     }
 
+    /// Sets every sphere at rest (the relaxation of a settled bed moves spheres only by overlap correction).
+    fn quench(&mut self) {
+        for &h in &self.balls {
+            let b = &mut self.world.bodies[h];
+            b.set_linvel(Vector::ZERO, false);
+            b.set_angvel(Vector::ZERO, false);
+        }
+    }
+
     /// K·dt²/r_min², the quantity `relax_kinetic_energy` bounds.
     fn kinetic_rel(&self, k: f64) -> f64 {
         k * self.dt * self.dt / (self.r_min * self.r_min)
@@ -958,13 +970,16 @@ pub fn settle(
         0.0
     };
     let max_time = 20.0 * fall_time.max(1e3 * dt);
-    let progress = Progress::hidden();
     let (mut step, mut time) = (0u64, 0.0);
+    // The step at which the bed came to rest and gravity was switched off for the final relaxation.
+    let mut rest: Option<u64> = None;
     let final_diag = loop {
         step += 1;
         time += sim.dt;
         let state = sim.step(step, [0.0; 3], b, dt)?;
-        progress.set(step);
+        if rest.is_some() {
+            sim.quench();
+        }
         if step % CHECK_EVERY != 0 {
             continue;
         }
@@ -980,16 +995,37 @@ pub fn settle(
         });
         let worst = diag.max_overlap_rel.max(diag.max_wall_penetration_rel);
         let ke = sim.kinetic_rel(state.kinetic_energy);
-        if time >= fall_time && ke <= settings.relax_kinetic_energy && worst <= settings.max_overlap
-        {
-            break diag;
+        let still = ke <= settings.relax_kinetic_energy;
+        match rest {
+            None if time >= fall_time && still => {
+                if worst <= settings.max_overlap {
+                    break diag;
+                }
+                // The load of the bed keeps contacts pressed (soft contacts carry it by overlapping):
+                // relax the overlaps of the settled structure with gravity off, every sphere set at rest
+                // after each step, so that the spheres move only by the overlap correction.
+                rest = Some(step);
+                sim.world.gravity = Vector::ZERO;
+            }
+            None => {}
+            Some(_) if worst <= settings.max_overlap => break diag,
+            Some(s0) if step - s0 > MAX_HOLD_STEPS => {
+                return Err(fail(
+                    step,
+                    format!(
+                        "stalled: the settled bed did not relax in {MAX_HOLD_STEPS} steps: kinetic energy {ke:.2e} (tolerance {:.1e}), max overlap {worst:.4} (tolerance {})",
+                        settings.relax_kinetic_energy, settings.max_overlap
+                    ),
+                ));
+            }
+            Some(_) => {}
         }
         if time > max_time {
             return Err(fail(
                 step,
                 format!(
-                    "stalled: the pour did not settle in {max_time:.3e} s (20 free-fall times): kinetic energy {ke:.2e} (tolerance {:.1e}), max overlap {worst:.4} (tolerance {})",
-                    settings.relax_kinetic_energy, settings.max_overlap
+                    "stalled: the pour did not come to rest in {max_time:.3e} s (20 free-fall times): kinetic energy {ke:.2e} (tolerance {:.1e}), max overlap {worst:.4}",
+                    settings.relax_kinetic_energy
                 ),
             ));
         }
@@ -1018,6 +1054,7 @@ pub fn settle(
         "dt_min_s": sim.dt_min,
         "dt_halvings": sim.dt_halvings,
         "steps": step,
+        "steps_relaxation_without_gravity": rest.map(|s0| step - s0),
         "simulated_time_s": time,
         "bed_height_um": top,
         "bulk_volume_fraction": bulk,
