@@ -4,8 +4,8 @@
 //! For each particle count and each value of each swept key (one key at a time, the others at the scene's
 //! values) the scene is compacted and one row is written to `bench.csv` in the output folder: `particles`,
 //! `key`, `value`, `status` (ok or the error), `wall_s` (wall time of the whole packing, s), `steps`,
-//! `ms_per_step` (wall), `max_overlap` and `mean_overlap` (relative to the smaller radius, after the
-//! relaxation), `phi_error` ((φ_corrected − φ_target)/φ_target) and `contacts`. A Markdown table of the
+//! `ms_per_step` (wall), `peak_overlap` (the largest pair or wall overlap during the compression),
+//! `max_overlap` and `mean_overlap` (relative to the smaller radius, after the relaxation), `phi_error` ((φ_corrected − φ_target)/φ_target) and `contacts`. A Markdown table of the
 //! same rows goes to standard output.
 
 use std::io::Write;
@@ -28,6 +28,7 @@ pub struct BenchRow {
     pub wall_s: f64,
     pub steps: u64,
     pub ms_per_step: f64,
+    pub peak_overlap: f64,
     pub max_overlap: f64,
     pub mean_overlap: f64,
     pub phi_error: f64,
@@ -82,6 +83,9 @@ pub fn run(
                         wall_s: wall,
                         steps,
                         ms_per_step: 1e3 * wall / steps.max(1) as f64,
+                        peak_overlap: r.manifest["peak_overlap_during_compression"]
+                            .as_f64()
+                            .unwrap_or(f64::NAN),
                         max_overlap: d.max_overlap_rel.max(d.max_wall_penetration_rel),
                         mean_overlap: d.mean_overlap_rel,
                         phi_error: (d.volume_fraction_corrected - target) / target,
@@ -96,6 +100,7 @@ pub fn run(
                     wall_s: wall,
                     steps: 0,
                     ms_per_step: f64::NAN,
+                    peak_overlap: f64::NAN,
                     max_overlap: f64::NAN,
                     mean_overlap: f64::NAN,
                     phi_error: f64::NAN,
@@ -103,13 +108,14 @@ pub fn run(
                 },
             };
             println!(
-                "| {} | {} = {} | {:.1} | {} | {:.2} | {:.2e} | {:.2e} | {:+.2e} | {} | {} |",
+                "| {} | {} = {} | {:.1} | {} | {:.2} | {:.3} | {:.2e} | {:.2e} | {:+.2e} | {} | {} |",
                 row.particles,
                 row.key,
                 row.value,
                 row.wall_s,
                 row.steps,
                 row.ms_per_step,
+                row.peak_overlap,
                 row.max_overlap,
                 row.mean_overlap,
                 row.phi_error,
@@ -127,12 +133,12 @@ fn write_table(path: &Path, rows: &[BenchRow]) -> Result<()> {
     write_atomic(path, |w| {
         writeln!(
             w,
-            "particles,key,value,status,wall_s,steps,ms_per_step,max_overlap,mean_overlap,phi_error,contacts"
+            "particles,key,value,status,wall_s,steps,ms_per_step,peak_overlap,max_overlap,mean_overlap,phi_error,contacts"
         )?;
         for r in rows {
             writeln!(
                 w,
-                "{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{}",
                 r.particles,
                 r.key,
                 r.value.replace(',', ";"),
@@ -140,6 +146,7 @@ fn write_table(path: &Path, rows: &[BenchRow]) -> Result<()> {
                 r.wall_s,
                 r.steps,
                 r.ms_per_step,
+                r.peak_overlap,
                 r.max_overlap,
                 r.mean_overlap,
                 r.phi_error,

@@ -7,9 +7,9 @@
 //! [`crate::pack::sample_mix`]), with random velocities (ChaCha8 stream [`COMPACTION_STREAM`] of the seed;
 //! uniform directions, speed [`INITIAL_SPEED_PER_STEP`]·r_min per default step, angular speed v0/r when
 //! rotations are integrated). Six thick kinematic cuboid walls (thickness 2 r_max) move inward each step by
-//! `shrink_rate`·r_min, or by the adaptive schedule a(φ) = f · (0.02 + 0.28 · clamp((φ_t − φ)/0.2, 0, 1))
+//! `shrink_rate`·r_min, or by the adaptive schedule a(φ) = f · (0.04 + 0.21 · clamp((φ_t − φ)/0.15, 0, 1))
 //! r_min, where the feedback factor f ∈ {0} ∪ [1/64, 1] halves whenever the measured overlap exceeds
-//! 10·`max_overlap` (at least 0.05) and doubles again once it falls below a quarter of that. When the walls
+//! 10·`max_overlap` (at least 0.05) and doubles again once it falls below half of that. When the walls
 //! reach L they stop and the packing relaxes until the kinetic energy and the overlaps meet the tolerances;
 //! then it is exported with its lower corner at the origin. Compression is frictionless (friction is switched
 //! on for the final hold only) and masses are equal by default: both are what keeps dense polydisperse
@@ -35,10 +35,10 @@
 //!
 //! **Kinetic criterion.** K = ½ Σ m v² / Σ m (µm²/s², translational, per unit mass); the relaxation is
 //! done when K·dt²/r_min² ≤ `relax_kinetic_energy`, i.e. the rms displacement per step is below
-//! √(2·tolerance) r_min (1.4e-4 r_min for the default 1e-8).
+//! √(2·tolerance) r_min (1.4e-3 r_min for the default 1e-6).
 //!
 //! **Time step.** Before each step the largest displacement max|v|·dt is compared with r_min/2: dt is halved
-//! while it is larger and doubled back towards the scene's dt while it is below r_min/8 (the halvings and
+//! while it is larger and doubled back towards the scene's dt while it is below r_min/5 (the halvings and
 //! the shortest dt go to the manifest), so no sphere can pass through another and CCD stays off. The wall
 //! travel per step scales with dt/`dt`, so the wall speed is kept.
 //!
@@ -72,6 +72,8 @@ pub const COMPACTION_STREAM: u64 = 2;
 pub const DEFAULT_DT: f64 = 1.0 / 60.0;
 /// Initial speed as a displacement per default step, in units of r_min.
 pub const INITIAL_SPEED_PER_STEP: f64 = 0.02;
+/// Contact prediction distance in units of r_min (rapier's `normalized_prediction_distance`).
+pub const PREDICTION_DISTANCE: f64 = 0.3;
 /// Steps between two overlap checks (and rows of compaction.csv).
 pub const CHECK_EVERY: u64 = 10;
 /// Steps with the walls held (adaptive schedule) before a compaction counts as jammed.
@@ -146,7 +148,7 @@ impl Settings {
                 .shrink_rate
                 .unwrap_or(ShrinkRate::Schedule(Schedule::Adaptive)),
             max_overlap: p.max_overlap.unwrap_or(0.01),
-            relax_kinetic_energy: p.relax_kinetic_energy.unwrap_or(1e-8),
+            relax_kinetic_energy: p.relax_kinetic_energy.unwrap_or(1e-6),
             mass_model: p.mass_model.unwrap_or(if settle {
                 MassModel::Physical
             } else {
@@ -439,6 +441,9 @@ impl Sim {
         p.length_unit = r_min as f32;
         p.num_solver_iterations = settings.solver_iterations;
         p.num_internal_pgs_iterations = 1;
+        // Contacts are predicted 0.3 r_min ahead (rapier: 0.02), more than a wall's travel per step, so a
+        // moving wall meets a sphere before it penetrates it.
+        p.normalized_prediction_distance = PREDICTION_DISTANCE as f32;
         let mut sim = Sim {
             world,
             balls: Vec::with_capacity(spheres.len()),
@@ -559,7 +564,7 @@ impl Sim {
 
     /// The time-step rule, then one step, then the checks (finite state, every centre inside [lo, hi]).
     /// dt is halved while max|v|·dt > r_min/2 and doubled back (never above `dt_max`, the scene's dt)
-    /// while max|v|·dt < r_min/8.
+    /// while max|v|·dt < r_min/5.
     fn step(&mut self, step: u64, lo: [f64; 3], hi: [f64; 3], dt_max: f64) -> Result<StepState> {
         let vmax = self
             .balls
@@ -581,7 +586,7 @@ impl Sim {
             self.dt_halvings += 1;
             tracing::debug!("step {step}: dt halved to {:.3e} s", self.dt);
         }
-        if self.dt < dt_max && vmax * 2.0 * self.dt < 0.25 * self.r_min {
+        if self.dt < dt_max && vmax * 2.0 * self.dt < 0.4 * self.r_min {
             self.set_dt((2.0 * self.dt).min(dt_max));
         }
         self.dt_min = self.dt_min.min(self.dt);
@@ -697,7 +702,7 @@ fn switched_off(settings: &Settings, lock: bool) -> Vec<String> {
 
 /// Frictionless adaptive wall travel per step, in r_min, at φ for target φ_t (before the feedback factor).
 pub fn adaptive_rate(phi: f64, target: f64) -> f64 {
-    0.02 + 0.28 * ((target - phi) / 0.2).clamp(0.0, 1.0)
+    0.04 + 0.21 * ((target - phi) / 0.15).clamp(0.0, 1.0)
 }
 
 /// Compacts spheres of the given diameters (µm) to the cube of edge `edge` (µm).
@@ -767,6 +772,8 @@ pub fn compact(
     let mut hold_start: Option<u64> = None;
     // The smallest overlap of the hold and its step: a hold that stops improving is jammed.
     let mut best = (f64::INFINITY, 0u64);
+    // The largest overlap (pair or wall, relative) seen during the compression.
+    let mut peak = 0.0f64;
     let mut compress_time = 0.0;
     let offset = [h_target; 3];
     let final_diag = loop {
@@ -799,6 +806,7 @@ pub fn compact(
         let worst = diag.max_overlap_rel.max(diag.max_wall_penetration_rel);
         match hold_start {
             None => {
+                peak = peak.max(worst);
                 match settings.shrink_rate {
                     ShrinkRate::Fixed(r) => {
                         if worst > FIXED_RATE_OVERLAP_LIMIT {
@@ -814,7 +822,7 @@ pub fn compact(
                     ShrinkRate::Schedule(Schedule::Adaptive) => {
                         if worst > limit {
                             f = if f <= 1.0 / 64.0 { 0.0 } else { 0.5 * f };
-                        } else if worst < 0.25 * limit {
+                        } else if worst < 0.5 * limit {
                             f = if f == 0.0 { 1.0 / 64.0 } else { (2.0 * f).min(1.0) };
                         }
                         if f == 0.0 {
@@ -891,6 +899,7 @@ pub fn compact(
         "box_edge_start_um": 2.0 * h0,
         "steps_compression": hold_start.unwrap(),
         "steps_hold": hold_steps,
+        "peak_overlap_during_compression": peak,
         "friction_during_compression": 0.0,
         "switched_off": switched_off(settings, lock),
         "wall_time_compression_s": compress_time,
@@ -1165,9 +1174,9 @@ mod tests {
 
     #[test]
     fn the_adaptive_rate_slows_to_its_floor_at_the_target() {
-        assert!((adaptive_rate(0.1, 0.5) - 0.3).abs() < 1e-15);
-        assert!((adaptive_rate(0.5, 0.5) - 0.02).abs() < 1e-15);
-        assert!((adaptive_rate(0.4, 0.5) - 0.16).abs() < 1e-15);
+        assert!((adaptive_rate(0.1, 0.5) - 0.25).abs() < 1e-15);
+        assert!((adaptive_rate(0.5, 0.5) - 0.04).abs() < 1e-15);
+        assert!((adaptive_rate(0.425, 0.5) - 0.145).abs() < 1e-15);
     }
 
     fn defaults() -> Settings {

@@ -131,9 +131,9 @@ fn execute(command: Command) -> anyhow::Result<()> {
             args,
         } => {
             println!(
-                "| N | setting | wall s | steps | ms/step | max overlap | mean overlap | φ error | contacts | status |"
+                "| N | setting | wall s | steps | ms/step | peak overlap | final max overlap | final mean overlap | φ error | contacts | status |"
             );
-            println!("|---|---|---|---|---|---|---|---|---|---|");
+            println!("|---|---|---|---|---|---|---|---|---|---|---|");
             bench_pack::run(&scene, &args.set, &particles, &sweep, &out)?;
             Ok(())
         }

@@ -175,7 +175,7 @@ pub struct Pack {
     /// compaction, settle: allowed overlap relative to the smaller radius at export (default 0.01).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_overlap: Option<f64>,
-    /// compaction, settle: kinetic-energy tolerance of the final relaxation (default 1e-8; see compaction).
+    /// compaction, settle: kinetic-energy tolerance of the final relaxation (default 1e-6; see compaction).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub relax_kinetic_energy: Option<f64>,
     /// compaction, settle: "uniform" (equal masses, default for compaction) or "physical" (∝ r³, default
