@@ -136,7 +136,7 @@ impl Settings {
         Settings {
             restitution: p.restitution.unwrap_or(0.0),
             friction: p.friction.unwrap_or(0.0),
-            linear_damping: p.linear_damping.unwrap_or(0.5),
+            linear_damping: p.linear_damping.unwrap_or(2.0),
             angular_damping: p.angular_damping.unwrap_or(0.5),
             gravity_um_s2: p
                 .gravity_um_s2

@@ -151,7 +151,7 @@ pub struct Pack {
     /// compaction, settle: Coulomb friction coefficient (default 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub friction: Option<f64>,
-    /// compaction, settle: linear velocity damping, 1/s (default 0.5).
+    /// compaction, settle: linear velocity damping, 1/s (default 2).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub linear_damping: Option<f64>,
     /// compaction, settle: angular velocity damping, 1/s (default 0.5).
