@@ -30,7 +30,8 @@
 //! µm cement, mm aggregate). Rapier is single precision. Time is in seconds (fictitious for compaction);
 //! rapier's contact springs (30 Hz, 60 Hz against fixed bodies), its corrective-velocity cap and its
 //! per-substep speed cap are scaled by (1/60)/dt so that each step has the contact response of rapier's
-//! default 60 Hz step whatever `dt` is. Masses: "uniform" gives each sphere mass 1, "physical" density 1
+//! default 60 Hz step whatever `dt` is. Contacts are predicted [`PREDICTION_DISTANCE`]·r_min ahead (rapier:
+//! 0.02), more than a wall's travel per step, so a moving wall meets a sphere before entering it. Masses: "uniform" gives each sphere mass 1, "physical" density 1
 //! (mass = volume in µm³). Forces and energies are in those mass units.
 //!
 //! **Kinetic criterion.** K = ½ Σ m v² / Σ m (µm²/s², translational, per unit mass); the relaxation is
@@ -44,7 +45,8 @@
 //!
 //! **Failures** (exit code 1, `Error::Run{stage: "compaction"}`, with the step): a sphere centre outside
 //! the walls, a non-finite position or velocity, a target above the jamming density (the walls held for
-//! [`JAM_HOLD_STEPS`] steps and the overlap still above the transient limit), a fixed shrink rate that
+//! [`JAM_HOLD_STEPS`] steps and the overlap still above the transient limit, or, at the target, not falling
+//! by 1 % in that many steps while above `max_overlap`), a fixed shrink rate that
 //! drives the overlap past 0.5, and a relaxation that does not meet its tolerances within
 //! [`MAX_HOLD_STEPS`] steps. `compaction.csv` is written in every case. Rapier runs serially, so the
 //! result is the same for any `--threads`.
@@ -138,9 +140,11 @@ impl Settings {
             friction: p.friction.unwrap_or(0.0),
             linear_damping: p.linear_damping.unwrap_or(2.0),
             angular_damping: p.angular_damping.unwrap_or(0.5),
-            gravity_um_s2: p
-                .gravity_um_s2
-                .unwrap_or(if settle { [0.0, 0.0, -9.81e6] } else { [0.0; 3] }),
+            gravity_um_s2: p.gravity_um_s2.unwrap_or(if settle {
+                [0.0, 0.0, -9.81e6]
+            } else {
+                [0.0; 3]
+            }),
             initial_volume_fraction: p.initial_volume_fraction.unwrap_or(0.1),
             dt: p.dt.or(if settle { None } else { Some(DEFAULT_DT) }),
             solver_iterations: p.solver_iterations.unwrap_or(4),
@@ -174,7 +178,10 @@ pub fn validate_keys(l: &LoadedScene) -> Result<()> {
         ("mass_model", p.mass_model.is_some()),
     ];
     let compaction_only = [
-        ("initial_volume_fraction", p.initial_volume_fraction.is_some()),
+        (
+            "initial_volume_fraction",
+            p.initial_volume_fraction.is_some(),
+        ),
         ("shrink_rate", p.shrink_rate.is_some()),
     ];
     let method = p.method.as_str();
@@ -419,6 +426,8 @@ struct Sim {
     /// The shortest dt used, s.
     dt_min: f64,
     masses: Vec<f64>,
+    /// Restitution of the walls (the spheres carry their own).
+    restitution: f64,
 }
 
 /// What one step left behind.
@@ -457,6 +466,7 @@ impl Sim {
             dt_halvings: 0,
             dt_min: dt,
             masses: Vec::with_capacity(spheres.len()),
+            restitution: settings.restitution,
         };
         sim.set_dt(dt);
         for s in spheres {
@@ -478,11 +488,10 @@ impl Sim {
                 MassModel::Uniform => collider.mass(1.0),
                 MassModel::Physical => collider.density(1.0),
             };
-            let ch = sim.world.colliders.insert_with_parent(
-                collider,
-                h,
-                &mut sim.world.bodies,
-            );
+            let ch = sim
+                .world
+                .colliders
+                .insert_with_parent(collider, h, &mut sim.world.bodies);
             sim.masses.push(sim.world.bodies[h].mass() as f64);
             sim.balls.push(h);
             sim.colliders.push(ch);
@@ -514,7 +523,6 @@ impl Sim {
         middle: [f64; 3],
         span: [f64; 3],
         kinematic: bool,
-        settings: &Settings,
     ) {
         let t = self.wall_thickness;
         let mut pos = middle;
@@ -534,7 +542,7 @@ impl Sim {
         let collider = self.world.colliders.insert_with_parent(
             ColliderBuilder::cuboid(half[0] as f32, half[1] as f32, half[2] as f32)
                 .friction(0.0)
-                .restitution(settings.restitution as f32),
+                .restitution(self.restitution as f32),
             body,
             &mut self.world.bodies,
         );
@@ -557,7 +565,11 @@ impl Sim {
     }
 
     fn set_friction(&mut self, mu: f64) {
-        for &c in self.colliders.iter().chain(self.walls.iter().map(|w| &w.collider)) {
+        for &c in self
+            .colliders
+            .iter()
+            .chain(self.walls.iter().map(|w| &w.collider))
+        {
             self.world.colliders[c].set_friction(mu as f32);
         }
     }
@@ -760,7 +772,7 @@ pub fn compact(
     let span = [h0; 3];
     for axis in 0..3 {
         for sign in [-1.0, 1.0] {
-            sim.add_wall(axis, sign, sign * h0, [0.0; 3], span, true, settings);
+            sim.add_wall(axis, sign, sign * h0, [0.0; 3], span, true);
         }
     }
     let limit = (10.0 * settings.max_overlap).max(0.05);
@@ -791,7 +803,7 @@ pub fn compact(
         let state = sim.step(step, [-h; 3], [h; 3], dt)?;
         progress.set(step);
         let reached = hold_start.is_none() && h <= h_target;
-        if step % CHECK_EVERY != 0 && !reached {
+        if !step.is_multiple_of(CHECK_EVERY) && !reached {
             continue;
         }
         let packing = sim.packing([-h; 3], [h; 3], offset);
@@ -823,7 +835,11 @@ pub fn compact(
                         if worst > limit {
                             f = if f <= 1.0 / 64.0 { 0.0 } else { 0.5 * f };
                         } else if worst < 0.5 * limit {
-                            f = if f == 0.0 { 1.0 / 64.0 } else { (2.0 * f).min(1.0) };
+                            f = if f == 0.0 {
+                                1.0 / 64.0
+                            } else {
+                                (2.0 * f).min(1.0)
+                            };
                         }
                         if f == 0.0 {
                             held += CHECK_EVERY;
@@ -964,13 +980,13 @@ pub fn settle(
     sim.set_friction(settings.friction);
     let middle = [0.5 * b[0], 0.5 * b[1], 0.5 * b[2]];
     let span = middle;
-    for axis in 0..3 {
+    for (axis, &edge) in b.iter().enumerate() {
         for sign in [-1.0, 1.0] {
             if axis == 2 && sign > 0.0 {
                 continue; // open top
             }
-            let face = if sign < 0.0 { 0.0 } else { b[axis] };
-            sim.add_wall(axis, sign, face, middle, span, false, settings);
+            let face = if sign < 0.0 { 0.0 } else { edge };
+            sim.add_wall(axis, sign, face, middle, span, false);
         }
     }
     let fall_time = if g > 0.0 {
@@ -989,7 +1005,7 @@ pub fn settle(
         if rest.is_some() {
             sim.quench();
         }
-        if step % CHECK_EVERY != 0 {
+        if !step.is_multiple_of(CHECK_EVERY) {
             continue;
         }
         let packing = sim.packing([0.0; 3], b, [0.0; 3]);
@@ -1150,7 +1166,11 @@ mod tests {
                 for k in 0..4 {
                     spheres.push(Sphere {
                         id: spheres.len() as u64,
-                        center: [1.0 + 2.0 * i as f64, 1.0 + 2.0 * j as f64, 1.0 + 2.0 * k as f64],
+                        center: [
+                            1.0 + 2.0 * i as f64,
+                            1.0 + 2.0 * j as f64,
+                            1.0 + 2.0 * k as f64,
+                        ],
                         radius: 1.0,
                     });
                 }
@@ -1197,7 +1217,10 @@ mod tests {
     }
 
     fn edge_for(d: &[f64], phi: f64) -> f64 {
-        let v: f64 = d.iter().map(|d| std::f64::consts::PI / 6.0 * d.powi(3)).sum();
+        let v: f64 = d
+            .iter()
+            .map(|d| std::f64::consts::PI / 6.0 * d.powi(3))
+            .sum();
         (v / phi).cbrt()
     }
 
@@ -1214,7 +1237,10 @@ mod tests {
         for sp in &p.spheres {
             assert!((0..3).all(|k| sp.center[k] > p.box_min[k] && sp.center[k] < p.box_max[k]));
         }
-        assert!((diag.volume_fraction_corrected - phi).abs() <= 0.005 * phi, "{diag:?}");
+        assert!(
+            (diag.volume_fraction_corrected - phi).abs() <= 0.005 * phi,
+            "{diag:?}"
+        );
         assert!(!rows.is_empty());
         (run, rows)
     }
@@ -1267,7 +1293,11 @@ mod tests {
         // A box smaller than the particle is refused up front.
         let e = compact(&[10.0], 9.0, 1, &defaults(), &mut Vec::new()).unwrap_err();
         assert_eq!(e.exit_code(), 1);
-        assert!(e.to_string().contains("not larger than the largest particle"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("not larger than the largest particle"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -1308,8 +1338,12 @@ mod tests {
         let bin = d / 20.0;
         let prof = wall_profile(p, bin, 40);
         let at = |i: usize| (i as f64 + 0.5) * bin / d;
-        let peak = (0..16).max_by(|&a, &b| prof[a].total_cmp(&prof[b])).unwrap();
-        let valley = (peak + 1..30).min_by(|&a, &b| prof[a].total_cmp(&prof[b])).unwrap();
+        let peak = (0..16)
+            .max_by(|&a, &b| prof[a].total_cmp(&prof[b]))
+            .unwrap();
+        let valley = (peak + 1..30)
+            .min_by(|&a, &b| prof[a].total_cmp(&prof[b]))
+            .unwrap();
         assert!(prof[valley] < prof[peak], "{prof:?}");
         (at(peak), at(valley))
     }
@@ -1364,7 +1398,10 @@ mod tests {
         let bulk = interior_fraction(&run.packing, 4.0, 2.0 / 16.0);
         assert!(bulk >= 0.62, "bulk φ {bulk}");
         let (peak, valley) = wall_extrema(&run.packing, 2.0);
-        assert!((peak - 0.5).abs() <= 0.1 && (valley - 1.0).abs() <= 0.2, "{peak} {valley}");
+        assert!(
+            (peak - 0.5).abs() <= 0.1 && (valley - 1.0).abs() <= 0.2,
+            "{peak} {valley}"
+        );
     }
 
     #[test]
@@ -1373,7 +1410,10 @@ mod tests {
         let e = compact(&d, edge_for(&d, 0.70), 1, &defaults(), &mut Vec::new()).unwrap_err();
         let text = e.to_string();
         assert_eq!(e.exit_code(), 1);
-        assert!(text.starts_with("compaction: step ") && text.contains("jammed"), "{text}");
+        assert!(
+            text.starts_with("compaction: step ") && text.contains("jammed"),
+            "{text}"
+        );
         let fixed = Settings {
             shrink_rate: ShrinkRate::Fixed(0.05),
             ..defaults()
@@ -1396,7 +1436,11 @@ mod tests {
             ..defaults()
         };
         let (run, _) = compact_ok(&mild(100), 0.4, &s);
-        assert!(run.manifest["dt_halvings"].as_u64().unwrap() > 0, "{}", run.manifest);
+        assert!(
+            run.manifest["dt_halvings"].as_u64().unwrap() > 0,
+            "{}",
+            run.manifest
+        );
     }
 
     #[test]
@@ -1412,7 +1456,10 @@ mod tests {
         let run = settle(&d, [10_000.0, 10_000.0, 20_000.0], 2, &s, &mut rows).unwrap();
         let p = &run.packing;
         let diag = diagnose(p, 0.0);
-        assert!(diag.max_overlap_rel <= 0.01 && diag.max_wall_penetration_rel <= 0.01, "{diag:?}");
+        assert!(
+            diag.max_overlap_rel <= 0.01 && diag.max_wall_penetration_rel <= 0.01,
+            "{diag:?}"
+        );
         // 60 spheres of 2 mm on a 1 cm² floor: a bed a few layers high, well below the pour.
         let top = run.manifest["bed_height_um"].as_f64().unwrap();
         assert!(top < 8_000.0 && top > 2_000.0, "{top}");

@@ -57,7 +57,10 @@ fn compaction_writes_its_record_and_the_same_bytes_for_any_thread_count() {
         .collect();
     assert!(rows.len() > 10);
     // The box shrinks monotonically and φ rises to the target of w/c 0.30: 1/(1 + 3.1·0.3).
-    assert!(rows.windows(2).all(|w| w[1][1] <= w[0][1] && w[1][0] > w[0][0]));
+    assert!(
+        rows.windows(2)
+            .all(|w| w[1][1] <= w[0][1] && w[1][0] > w[0][0])
+    );
     let last = rows.last().unwrap();
     assert!((last[2] - 1.0 / 1.93).abs() < 1e-9, "{last:?}");
     assert!(last[5] <= 0.01);
@@ -66,8 +69,16 @@ fn compaction_writes_its_record_and_the_same_bytes_for_any_thread_count() {
     let dynamics = &manifest["results"]["pack"]["dynamics"];
     assert_eq!(manifest["results"]["pack"]["method"], "compaction");
     let off = dynamics["switched_off"].to_string();
-    assert!(off.contains("rotations") && off.contains("gravity") && off.contains("CCD"), "{off}");
-    assert!(manifest["results"]["pack"]["diagnostics"]["max_overlap_rel"].as_f64().unwrap() <= 0.01);
+    assert!(
+        off.contains("rotations") && off.contains("gravity") && off.contains("CCD"),
+        "{off}"
+    );
+    assert!(
+        manifest["results"]["pack"]["diagnostics"]["max_overlap_rel"]
+            .as_f64()
+            .unwrap()
+            <= 0.01
+    );
 }
 
 #[test]
@@ -79,7 +90,11 @@ fn dynamic_keys_are_validated_by_name() {
         (&s, "pack.shrink_rate=\"fast\"", "shrink_rate"),
         (&s, "pack.restitution=1.5", "pack.restitution"),
         (&s, "pack.solver_iterations=0", "pack.solver_iterations"),
-        (&s, "pack.initial_volume_fraction=0.6", "pack.initial_volume_fraction"),
+        (
+            &s,
+            "pack.initial_volume_fraction=0.6",
+            "pack.initial_volume_fraction",
+        ),
         (&s, "pack.box_um=[1.0, 2.0, 3.0]", "pack.box_um"),
         (&rsa, "pack.friction=0.3", "pack.friction"),
         (&s, "pack.method=\"settle\"", "give only particles"),
@@ -109,7 +124,10 @@ fn an_unreachable_target_fails_with_exit_code_1_and_names_the_step() {
     ]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     let e = stderr(&o);
-    assert!(e.contains("compaction: step ") && e.contains("jammed"), "{e}");
+    assert!(
+        e.contains("compaction: step ") && e.contains("jammed"),
+        "{e}"
+    );
     // The record of the failed run is kept for diagnosis.
     assert!(out.join("compaction.csv").exists());
     let manifest = std::fs::read_to_string(out.join("manifest.json")).unwrap();
