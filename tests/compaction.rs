@@ -133,3 +133,30 @@ fn an_unreachable_target_fails_with_exit_code_1_and_names_the_step() {
     let manifest = std::fs::read_to_string(out.join("manifest.json")).unwrap();
     assert!(manifest.contains("\"failed\""), "{manifest}");
 }
+
+#[test]
+fn the_aggregate_settles_and_reports_its_bulk_fraction() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("settle");
+    let o = spacepack(&[
+        "-q",
+        "pack",
+        &scene("settle-aggregate.toml"),
+        "--out",
+        &out.display().to_string(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let pack = &manifest["results"]["pack"];
+    assert_eq!(pack["method"], "settle");
+    // A frictional pour: looser than random close packing, denser than a loose RSA start.
+    let bulk = pack["dynamics"]["bulk_volume_fraction"].as_f64().unwrap();
+    assert!((0.45..0.64).contains(&bulk), "{bulk}");
+    assert!(pack["diagnostics"]["max_overlap_rel"].as_f64().unwrap() <= 0.01);
+    let off = pack["dynamics"]["switched_off"].to_string();
+    assert!(!off.contains("gravity") && !off.contains("rotations"), "{off}");
+    // The exported box ends at the bed, well below the 40 mm container.
+    let top = pack["box_max_um"][2].as_f64().unwrap();
+    assert!(top < 30_000.0, "{top}");
+}
