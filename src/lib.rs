@@ -12,6 +12,8 @@
 
 pub mod collect;
 pub mod configuration;
+pub mod bench_pack;
+pub mod compaction;
 pub mod contacts;
 pub mod error;
 pub mod grid;

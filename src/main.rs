@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
-use spacepack::{pack, pipeline, progress, scene};
+use spacepack::{bench_pack, pack, pipeline, progress, scene};
 
 #[derive(Parser)]
 #[command(
@@ -90,6 +90,22 @@ enum Command {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        args: SceneArgs,
+    },
+    /// Benchmark the dynamic packer (use a --release build): sweep pack keys one at a time and write
+    /// bench.csv (see README, "The dynamic packer").
+    #[command(hide = true)]
+    BenchPack {
+        scene: PathBuf,
+        #[arg(long, default_value = "out/bench-pack")]
+        out: PathBuf,
+        /// Particle counts, e.g. --particles 1000,10000.
+        #[arg(long, value_delimiter = ',', default_value = "10000")]
+        particles: Vec<usize>,
+        /// A swept key of [pack] with its values, e.g. --sweep dt=0.0333,0.0083 (repeatable).
+        #[arg(long)]
+        sweep: Vec<String>,
         #[command(flatten)]
         args: SceneArgs,
     },
@@ -186,6 +202,20 @@ fn execute(command: Command) -> anyhow::Result<()> {
             run_stages(Some(&scene), out, &args, Some(&["pack", "hydration"]))
         }
         Command::Sweep(cmd) => sweep(cmd),
+        Command::BenchPack {
+            scene,
+            out,
+            particles,
+            sweep,
+            args,
+        } => {
+            println!(
+                "| N | setting | wall s | steps | ms/step | peak overlap | final max overlap | final mean overlap | φ error | contacts | status |"
+            );
+            println!("|---|---|---|---|---|---|---|---|---|---|---|");
+            bench_pack::run(&scene, &args.set, &particles, &sweep, &out)?;
+            Ok(())
+        }
         Command::Psd { scene, json, args } => {
             let loaded = scene::load(Some(&scene), &args.set)?;
             let (report, mix) = pack::psd_report(&loaded)?;
