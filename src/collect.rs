@@ -132,9 +132,9 @@ pub fn read_table(path: &Path) -> Result<Table> {
     Ok(Table { header, rows })
 }
 
-/// Combines replicates of one table: key columns copied, quantities as mean and sample standard deviation.
-/// Returns None when the replicates do not share their first column (the row key).
-pub fn combine(replicates: &[Table]) -> Option<Table> {
+/// Which columns of one case's replicates are keys: identical text in every replicate and row. None when
+/// the replicates differ in shape.
+pub fn key_columns(replicates: &[Table]) -> Option<Vec<bool>> {
     let first = replicates.first()?;
     if replicates
         .iter()
@@ -142,14 +142,25 @@ pub fn combine(replicates: &[Table]) -> Option<Table> {
     {
         return None;
     }
+    Some(
+        (0..first.header.len())
+            .map(|c| {
+                replicates
+                    .iter()
+                    .all(|t| t.rows.iter().zip(&first.rows).all(|(a, b)| a[c] == b[c]))
+            })
+            .collect(),
+    )
+}
+
+/// Combines replicates of one table: the columns flagged in `is_key` are copied, the others become mean
+/// and sample standard deviation. None when the replicates differ in shape or the first column is not a key.
+pub fn combine(replicates: &[Table], is_key: &[bool]) -> Option<Table> {
+    let first = replicates.first()?;
+    if key_columns(replicates).is_none() || is_key.len() != first.header.len() {
+        return None;
+    }
     let ncol = first.header.len();
-    let is_key: Vec<bool> = (0..ncol)
-        .map(|c| {
-            replicates
-                .iter()
-                .all(|t| t.rows.iter().zip(&first.rows).all(|(a, b)| a[c] == b[c]))
-        })
-        .collect();
     if ncol == 0 || !is_key[0] {
         return None;
     }
@@ -232,8 +243,8 @@ pub fn collect(study: &Study) -> Result<Collected> {
             ),
         });
     }
-    // case -> table name -> combined table
-    let mut combined: BTreeMap<usize, BTreeMap<&str, Table>> = BTreeMap::new();
+    // A column is a key only if it is one in every case, so that all cases of a table share their columns.
+    let mut read: BTreeMap<&str, Vec<(usize, Vec<Table>)>> = BTreeMap::new();
     for case in 0..study.cases() {
         let done: Vec<PathBuf> = tasks
             .iter()
@@ -241,26 +252,40 @@ pub fn collect(study: &Study) -> Result<Collected> {
             .map(|t| study.task_dir(t.index))
             .collect();
         for name in TABLES {
-            let files: Vec<PathBuf> = done
-                .iter()
-                .map(|d| d.join(name))
-                .filter(|p| p.exists())
-                .collect();
-            if files.is_empty() {
-                continue;
+            let files: Vec<PathBuf> = done.iter().map(|d| d.join(name)).filter(|p| p.exists()).collect();
+            if !files.is_empty() {
+                let tables = files.iter().map(|f| read_table(f)).collect::<Result<Vec<_>>>()?;
+                read.entry(name).or_default().push((case, tables));
             }
-            let tables = files
-                .iter()
-                .map(|f| read_table(f))
-                .collect::<Result<Vec<_>>>()?;
-            match combine(&tables) {
+        }
+    }
+    // case -> table name -> combined table
+    let mut combined: BTreeMap<usize, BTreeMap<&str, Table>> = BTreeMap::new();
+    for (name, cases) in &read {
+        let mut keys: Option<Vec<bool>> = None;
+        for (case, tables) in cases {
+            match key_columns(tables) {
+                Some(k) if keys.as_ref().is_none_or(|all| all.len() == k.len()) => {
+                    keys = Some(match keys {
+                        None => k,
+                        Some(all) => all.iter().zip(&k).map(|(a, b)| *a && *b).collect(),
+                    });
+                }
+                _ => tracing::warn!(
+                    "case {case} ({}): the replicates' {name} differ in shape; skipped",
+                    study.case_label(*case)
+                ),
+            }
+        }
+        let Some(keys) = keys else { continue };
+        for (case, tables) in cases {
+            match combine(tables, &keys) {
                 Some(t) => {
-                    combined.entry(case).or_default().insert(name, t);
+                    combined.entry(*case).or_default().insert(name, t);
                 }
                 None => tracing::warn!(
-                    "case {} ({}): the replicates' {name} differ in shape or in their first column; skipped",
-                    case,
-                    study.case_label(case)
+                    "case {case} ({}): the replicates' {name} differ in shape or in their first column; skipped",
+                    study.case_label(*case)
                 ),
             }
         }
@@ -281,8 +306,8 @@ pub fn collect(study: &Study) -> Result<Collected> {
     Ok(result)
 }
 
-/// Writes the cases' combined tables one under the other, with the case and its sweep values in front.
-/// Cases whose tables have other columns than the first one's are written to their own file.
+/// Writes the cases' combined tables one under the other, with the case and its sweep values in front
+/// (they share their columns: see [`collect`]).
 fn write_long(path: &Path, study: &Study, parts: &[(usize, &Table)]) -> Result<()> {
     let header = &parts[0].1.header;
     write_atomic(path, |w| {
@@ -292,6 +317,11 @@ fn write_long(path: &Path, study: &Study, parts: &[(usize, &Table)]) -> Result<(
         writeln!(w, "{}", head.join(","))?;
         for (case, table) in parts {
             if &table.header != header {
+                tracing::warn!(
+                    "case {case}: its {} has other columns than case {}'s; left out",
+                    path.display(),
+                    parts[0].0
+                );
                 continue;
             }
             let prefix: Vec<String> = std::iter::once(case.to_string())
@@ -408,9 +438,9 @@ fn plot_profiles(
                     continue;
                 }
                 let title = if others.is_empty() {
-                    format!("{}: {}", study.name, spec.y_label)
+                    study.name.clone()
                 } else {
-                    format!("{}: {}, {}", study.name, spec.y_label, others.join(", "))
+                    format!("{}: {}", study.name, others.join(", "))
                 };
                 let family = spec
                     .filter
@@ -514,7 +544,7 @@ mod tests {
     fn keys_are_copied_and_quantities_get_mean_and_sample_std() {
         let a = table(&[["0.5", "0.05", "0.2"], ["1.5", "0.05", "0.4"]]);
         let b = table(&[["0.5", "0.05", "0.4"], ["1.5", "0.05", ""]]);
-        let c = combine(&[a, b]).unwrap();
+        let c = combine(&[a.clone(), b.clone()], &key_columns(&[a, b]).unwrap()).unwrap();
         assert_eq!(
             c.header,
             vec!["replicates", "distance_um", "tol", "phi_mean", "phi_std"]
@@ -533,6 +563,8 @@ mod tests {
     fn replicates_that_disagree_on_the_row_key_are_not_combined() {
         let a = table(&[["0.5", "0.05", "0.2"]]);
         let b = table(&[["0.6", "0.05", "0.2"]]);
-        assert!(combine(&[a, b]).is_none());
+        let keys = key_columns(&[a.clone(), b.clone()]).unwrap();
+        assert!(!keys[0]);
+        assert!(combine(&[a, b], &keys).is_none());
     }
 }

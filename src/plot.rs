@@ -133,7 +133,7 @@ fn draw<DB: DrawingBackend>(
         (lo - pad, hi + pad)
     });
     let mut ctx = ChartBuilder::on(&root)
-        .caption(&chart.title, ("sans-serif", 36))
+        .caption(&chart.title, ("sans-serif", caption_size(&chart.title)))
         .margin(24)
         .x_label_area_size(70)
         .y_label_area_size(100)
@@ -183,6 +183,14 @@ fn draw<DB: DrawingBackend>(
     }
     root.present()?;
     Ok(())
+}
+
+/// Caption font size (px) that fits the title on one line of the chart's width: 36 px, smaller for long
+/// titles (DejaVu Sans averages about 0.55 em a character).
+fn caption_size(title: &str) -> u32 {
+    let chars = title.chars().count().max(1) as f64;
+    let fit = (CHART_SIZE.0 as f64 - 60.0) / (0.55 * chars);
+    fit.clamp(18.0, 36.0) as u32
 }
 
 fn min_max(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
