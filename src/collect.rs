@@ -252,9 +252,16 @@ pub fn collect(study: &Study) -> Result<Collected> {
             .map(|t| study.task_dir(t.index))
             .collect();
         for name in TABLES {
-            let files: Vec<PathBuf> = done.iter().map(|d| d.join(name)).filter(|p| p.exists()).collect();
+            let files: Vec<PathBuf> = done
+                .iter()
+                .map(|d| d.join(name))
+                .filter(|p| p.exists())
+                .collect();
             if !files.is_empty() {
-                let tables = files.iter().map(|f| read_table(f)).collect::<Result<Vec<_>>>()?;
+                let tables = files
+                    .iter()
+                    .map(|f| read_table(f))
+                    .collect::<Result<Vec<_>>>()?;
                 read.entry(name).or_default().push((case, tables));
             }
         }

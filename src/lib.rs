@@ -10,10 +10,10 @@
 //! [`pack`] and [`pipeline`] (the stages of a run and the manifest); [`study`], [`collect`] and
 //! [`slurm`] (batch studies); [`plot`] and [`progress`].
 
-pub mod collect;
-pub mod configuration;
 pub mod bench_pack;
+pub mod collect;
 pub mod compaction;
+pub mod configuration;
 pub mod contacts;
 pub mod error;
 pub mod grid;

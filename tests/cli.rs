@@ -1,27 +1,9 @@
 //! The real binary on the shipped scenes: outputs, reproducibility, exit codes and error messages.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::PathBuf;
 
-fn spacepack(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_spacepack"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("the binary runs")
-}
-
-fn scene(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("scenes")
-        .join(name)
-        .display()
-        .to_string()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+mod common;
+use common::{scene, spacepack, stderr};
 
 fn out_dir(dir: &tempfile::TempDir, name: &str) -> (PathBuf, String) {
     let p = dir.path().join(name);

@@ -2,27 +2,9 @@
 //! counts, key validation and the failure of an unreachable target.
 
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn spacepack(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_spacepack"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("the binary runs")
-}
-
-fn scene(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("scenes")
-        .join(name)
-        .display()
-        .to_string()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+mod common;
+use common::{scene, spacepack, stderr};
 
 #[test]
 fn compaction_writes_its_record_and_the_same_bytes_for_any_thread_count() {
@@ -155,7 +137,10 @@ fn the_aggregate_settles_and_reports_its_bulk_fraction() {
     assert!((0.45..0.64).contains(&bulk), "{bulk}");
     assert!(pack["diagnostics"]["max_overlap_rel"].as_f64().unwrap() <= 0.01);
     let off = pack["dynamics"]["switched_off"].to_string();
-    assert!(!off.contains("gravity") && !off.contains("rotations"), "{off}");
+    assert!(
+        !off.contains("gravity") && !off.contains("rotations"),
+        "{off}"
+    );
     // The exported box ends at the bed, well below the 40 mm container.
     let top = pack["box_max_um"][2].as_f64().unwrap();
     assert!(top < 30_000.0, "{top}");

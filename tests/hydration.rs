@@ -1,24 +1,8 @@
 //! `spacepack hydrate` on the tiny hydration scene: every output, the column contract, the phase balance
 //! and the errors for bad [hydration] keys.
 
-use std::path::Path;
-use std::process::{Command, Output};
-
-fn spacepack(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_spacepack"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("the binary runs")
-}
-
-fn scene(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("scenes")
-        .join(name)
-        .display()
-        .to_string()
-}
+mod common;
+use common::{scene, spacepack};
 
 #[test]
 fn hydrate_writes_the_series_snapshots_images_and_pores() {

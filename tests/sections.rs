@@ -2,19 +2,9 @@
 //! exact answers, and bad `[sections]` input.
 
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn spacepack(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_spacepack"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("the binary runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+mod common;
+use common::{spacepack, stderr};
 
 fn manifest(out: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap()

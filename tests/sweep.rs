@@ -1,18 +1,10 @@
 //! Batch studies through the real binary: planning, resuming, failures, locks, and a real Slurm cluster.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 
-fn spacepack(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_spacepack"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+mod common;
+use common::{spacepack, stderr};
 
 /// Copies the small study and its base scene into a temporary folder; returns (folder, study path).
 fn small_study() -> (tempfile::TempDir, PathBuf) {
