@@ -12,8 +12,18 @@
 //! 10·`max_overlap` (at least 0.05) and doubles again once it falls below half of that. When the walls
 //! reach L they stop and the packing relaxes until the kinetic energy and the overlaps meet the tolerances;
 //! then it is exported with its lower corner at the origin. Compression is frictionless (friction is switched
-//! on for the final hold only) and masses are equal by default: both are what keeps dense polydisperse
-//! packings overlap-free with position-driven walls (shared/reference/rapier.md, 2b–2c).
+//! on in the final hold, once the overlaps are within tolerance) and masses are equal by default: both are
+//! what keeps dense polydisperse packings overlap-free with position-driven walls
+//! (shared/reference/rapier.md, 2b–2c).
+//!
+//! **Affine remap** (`affine`, default true). Each step the sphere centres are scaled about the box centre
+//! by h_{n+1}/h_n, the ratio of the new to the old half-edge, as DEM codes deform a periodic or walled box
+//! (e.g. the Lubachevsky–Stillinger protocol): the compression then reaches the whole packing at once.
+//! Without it only the walls push, the compression travels in from them, and at moderate densities
+//! (φ ≲ 0.5, w/c ≳ 0.4) the walls sweep the spheres into dense layers against themselves that the
+//! relaxation does not undo — measured on PCA at w/c 0.6 (10,000 spheres): V_V/bulk V_V of 1.9 over
+//! 5–20 µm from the walls without the remap, against 0.72 (5–10 µm) rising to 1.0 beyond 20 µm with it,
+//! the wall depletion the seed paper's Fig. 4 shows.
 //!
 //! **Settling.** The spheres start by RSA in the container `box_um` = [X, Y, Z] (lower corner at the
 //! origin) at rest, and fall under `gravity_um_s2` onto a fixed floor between four fixed side walls; the
@@ -128,6 +138,8 @@ pub struct Settings {
     pub max_overlap: f64,
     pub relax_kinetic_energy: f64,
     pub mass_model: MassModel,
+    /// Compaction: scale every centre with the box each step (see the module documentation).
+    pub affine: bool,
 }
 
 impl Settings {
@@ -153,6 +165,7 @@ impl Settings {
                 .unwrap_or(ShrinkRate::Schedule(Schedule::Adaptive)),
             max_overlap: p.max_overlap.unwrap_or(0.01),
             relax_kinetic_energy: p.relax_kinetic_energy.unwrap_or(1e-6),
+            affine: p.affine.unwrap_or(true),
             mass_model: p.mass_model.unwrap_or(if settle {
                 MassModel::Physical
             } else {
@@ -183,6 +196,7 @@ pub fn validate_keys(l: &LoadedScene) -> Result<()> {
             p.initial_volume_fraction.is_some(),
         ),
         ("shrink_rate", p.shrink_rate.is_some()),
+        ("affine", p.affine.is_some()),
     ];
     let method = p.method.as_str();
     let key = |k: &str| format!("pack.{k}");
@@ -554,6 +568,17 @@ impl Sim {
         });
     }
 
+    /// Scales every sphere centre about the origin (the box centre) by `factor`: the affine remap of a
+    /// deforming box, so the compression reaches the whole packing at once instead of travelling in from
+    /// the walls (which would sweep the spheres into dense layers against them).
+    fn scale_centres(&mut self, factor: f64) {
+        for &b in &self.balls {
+            let body = &mut self.world.bodies[b];
+            let t = body.translation();
+            body.set_translation(t * factor as f32, false);
+        }
+    }
+
     /// Moves the kinematic walls of a cube centred on the origin to half-edge h.
     fn move_walls(&mut self, h: f64) {
         let t = self.wall_thickness;
@@ -782,6 +807,7 @@ pub fn compact(
     let (mut h, mut f, mut held) = (h0, 1.0f64, 0u64);
     let mut step = 0u64;
     let mut hold_start: Option<u64> = None;
+    let mut friction_on = false;
     // The smallest overlap of the hold and its step: a hold that stops improving is jammed.
     let mut best = (f64::INFINITY, 0u64);
     // The largest overlap (pair or wall, relative) seen during the compression.
@@ -797,7 +823,11 @@ pub fn compact(
                 ShrinkRate::Schedule(Schedule::Adaptive) => f * adaptive_rate(phi, target),
             };
             // Per step at the scene's dt: a halved dt halves the travel, keeping the wall speed.
-            h = (h - rate * r_min * sim.dt / dt).max(h_target);
+            let h_next = (h - rate * r_min * sim.dt / dt).max(h_target);
+            if settings.affine {
+                sim.scale_centres(h_next / h);
+            }
+            h = h_next;
             sim.move_walls(h);
         }
         let state = sim.step(step, [-h; 3], [h; 3], dt)?;
@@ -860,9 +890,6 @@ pub fn compact(
                 if reached {
                     hold_start = Some(step);
                     compress_time = started.elapsed().as_secs_f64();
-                    if settings.friction > 0.0 {
-                        sim.set_friction(settings.friction);
-                    }
                 } else if step > max_compress_steps {
                     return Err(fail(
                         step,
@@ -874,8 +901,16 @@ pub fn compact(
                 }
             }
             Some(s0) => {
+                // Friction is switched on once the frictionless hold has brought the overlaps within
+                // tolerance: a frictional hold cannot undo overlaps left by the compression.
+                if settings.friction > 0.0 && !friction_on && worst <= settings.max_overlap {
+                    sim.set_friction(settings.friction);
+                    friction_on = true;
+                    best = (worst, step);
+                }
                 let ke = sim.kinetic_rel(state.kinetic_energy);
-                if ke <= settings.relax_kinetic_energy && worst <= settings.max_overlap {
+                let frictional = friction_on || settings.friction == 0.0;
+                if frictional && ke <= settings.relax_kinetic_energy && worst <= settings.max_overlap {
                     break diag;
                 }
                 if worst < 0.99 * best.0 {
@@ -1213,6 +1248,7 @@ mod tests {
             max_overlap: 0.01,
             relax_kinetic_energy: 1e-8,
             mass_model: MassModel::Uniform,
+            affine: true,
         }
     }
 

@@ -208,6 +208,10 @@ pub struct Pack {
     /// for settle).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mass_model: Option<crate::compaction::MassModel>,
+    /// compaction: move the spheres with the box each step (affine remap, default true) or leave them to
+    /// the walls alone (false).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub affine: Option<bool>,
     /// settle: the container [x, y, z] in µm (open at the top).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub box_um: Option<[f64; 3]>,
