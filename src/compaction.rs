@@ -910,7 +910,10 @@ pub fn compact(
                 }
                 let ke = sim.kinetic_rel(state.kinetic_energy);
                 let frictional = friction_on || settings.friction == 0.0;
-                if frictional && ke <= settings.relax_kinetic_energy && worst <= settings.max_overlap {
+                if frictional
+                    && ke <= settings.relax_kinetic_energy
+                    && worst <= settings.max_overlap
+                {
                     break diag;
                 }
                 if worst < 0.99 * best.0 {
