@@ -2,7 +2,7 @@
 //! and the errors for bad [hydration] keys.
 
 mod common;
-use common::{scene, spacepack};
+use common::{outputs_with_threads, scene, spacepack};
 
 #[test]
 fn hydrate_writes_the_series_snapshots_images_and_pores() {
@@ -74,26 +74,14 @@ fn hydrate_writes_the_series_snapshots_images_and_pores() {
 #[test]
 fn results_do_not_depend_on_the_thread_count() {
     let dir = tempfile::tempdir().unwrap();
-    let run = |threads: &str| {
-        let out = dir.path().join(threads);
-        let o = spacepack(&[
-            "-q",
-            "--threads",
-            threads,
-            "hydrate",
-            &scene("hydration-tiny.toml"),
-            "--out",
-            &out.display().to_string(),
-        ]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        [
-            "hydration.csv",
-            "hydrated_2000h.csv",
-            "pore_connectivity.csv",
-        ]
-        .map(|f| std::fs::read(out.join(f)).unwrap())
-    };
-    assert!(run("1") == run("2"));
+    let s = scene("hydration-tiny.toml");
+    let files = [
+        "hydration.csv",
+        "hydrated_2000h.csv",
+        "pore_connectivity.csv",
+    ];
+    let run = |t: &str| outputs_with_threads(dir.path(), t, &["hydrate", &s], &files);
+    assert_eq!(run("1"), run("2"));
 }
 
 #[test]

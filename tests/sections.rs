@@ -4,7 +4,7 @@
 use std::path::Path;
 
 mod common;
-use common::{spacepack, stderr};
+use common::{outputs_with_threads, spacepack, stderr};
 
 fn manifest(out: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap()
@@ -185,27 +185,19 @@ fn bad_sections_input_names_the_key_and_exits_2() {
 #[test]
 fn profiles_do_not_depend_on_the_thread_count() {
     let dir = tempfile::tempdir().unwrap();
-    let run = |threads: &str| {
-        let out = dir.path().join(threads);
-        let o = spacepack(&[
-            "-q",
-            "--threads",
-            threads,
-            "sections",
-            "scenes/quickstart.toml",
-            "--out",
-            &out.display().to_string(),
-            "--set",
-            "mix.particles=300",
-            "--set",
-            "sections.image_at_um=[]",
-        ]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        assert!(!out.join("section_2um.png").exists());
-        ["profile.csv", "profile_fractions.csv", "itz_thickness.csv"]
-            .map(|f| std::fs::read(out.join(f)).unwrap())
-    };
+    let args = [
+        "sections",
+        "scenes/quickstart.toml",
+        "--set",
+        "mix.particles=300",
+        "--set",
+        "sections.image_at_um=[]",
+    ];
+    let files = ["profile.csv", "profile_fractions.csv", "itz_thickness.csv"];
+    let run = |t: &str| outputs_with_threads(dir.path(), t, &args, &files);
     assert_eq!(run("1"), run("2"));
+    // With no image distances asked for, no section image is drawn.
+    assert!(!dir.path().join("1").join("section_2um.png").exists());
 }
 
 #[test]

@@ -26,3 +26,24 @@ pub fn scene(name: &str) -> String {
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
+
+/// Runs `spacepack -q --threads <threads> <args…> --out <dir>/<threads>` and returns the bytes of the
+/// named output files (for the same-bytes-whatever-the-thread-count checks).
+pub fn outputs_with_threads(
+    dir: &Path,
+    threads: &str,
+    args: &[&str],
+    files: &[&str],
+) -> Vec<Vec<u8>> {
+    let out = dir.join(threads);
+    let out_s = out.display().to_string();
+    let mut all = vec!["-q", "--threads", threads];
+    all.extend_from_slice(args);
+    all.extend(["--out", &out_s]);
+    let o = spacepack(&all);
+    assert!(o.status.success(), "{}", stderr(&o));
+    files
+        .iter()
+        .map(|f| std::fs::read(out.join(f)).unwrap_or_else(|e| panic!("{f}: {e}")))
+        .collect()
+}
