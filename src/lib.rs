@@ -27,6 +27,7 @@ pub mod pipeline;
 pub mod plot;
 pub mod progress;
 pub mod psd;
+pub mod quality;
 pub mod rsa;
 pub mod scene;
 pub mod section_image;
@@ -35,5 +36,6 @@ pub mod slurm;
 pub mod stereology;
 pub mod study;
 pub mod tessellation;
+pub mod tradeoff;
 
 pub use error::{Error, Result};

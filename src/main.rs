@@ -81,6 +81,17 @@ enum Command {
         #[command(flatten)]
         args: SceneArgs,
     },
+    /// Measure speed against accuracy: run the scene at quality draft, standard, fine and a far finer
+    /// reference, and write tradeoff.csv and tradeoff.png (see README, "Speed and accuracy").
+    Tradeoff {
+        /// Scene file (TOML); omitted: the built-in scenes/quickstart.toml.
+        scene: Option<PathBuf>,
+        /// Output folder (default: out/<scene name>-tradeoff); each preset runs in <out>/<quality>.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        args: SceneArgs,
+    },
     /// Batch studies: a base scene swept over keys, with replicates.
     #[command(subcommand)]
     Sweep(SweepCommand),
@@ -176,7 +187,7 @@ fn main() -> ExitCode {
         eprintln!("error: --threads {n}: {e}");
         return ExitCode::from(2);
     }
-    match execute(cli.command) {
+    match execute(cli.command, cli.threads) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
@@ -188,7 +199,7 @@ fn main() -> ExitCode {
     }
 }
 
-fn execute(command: Command) -> anyhow::Result<()> {
+fn execute(command: Command, threads: Option<usize>) -> anyhow::Result<()> {
     match command {
         Command::Run { scene, out, args } => run_stages(scene.as_deref(), out, &args, None),
         Command::Pack { scene, out, args } => run_stages(Some(&scene), out, &args, Some(&["pack"])),
@@ -201,6 +212,7 @@ fn execute(command: Command) -> anyhow::Result<()> {
         Command::Hydrate { scene, out, args } => {
             run_stages(Some(&scene), out, &args, Some(&["pack", "hydration"]))
         }
+        Command::Tradeoff { scene, out, args } => tradeoff(scene, out, &args, threads),
         Command::Sweep(cmd) => sweep(cmd),
         Command::BenchPack {
             scene,
@@ -233,6 +245,47 @@ fn execute(command: Command) -> anyhow::Result<()> {
             Ok(())
         }
     }
+}
+
+fn tradeoff(
+    scene: Option<PathBuf>,
+    out: Option<PathBuf>,
+    args: &SceneArgs,
+    threads: Option<usize>,
+) -> anyhow::Result<()> {
+    let name = scene::load(scene.as_deref(), &args.set)?.scene.name;
+    let options = spacepack::tradeoff::Options {
+        scene,
+        overrides: args.set.clone(),
+        out: out.unwrap_or_else(|| Path::new("out").join(format!("{name}-tradeoff"))),
+        exe: std::env::current_exe()?,
+        threads,
+    };
+    let t = spacepack::tradeoff::run(&options)?;
+    let f = |v: Option<f64>| v.map_or("–".to_string(), |x| format!("{x:.3}"));
+    let e = |v: Option<f64>| v.map_or("–".to_string(), |x| format!("{x:.2e}"));
+    println!(
+        "| quality | wall s | peak MiB | φ error | max overlap | V_V profile error (single / pooled) | λ profile error, µm (single / pooled) | ITZ thickness error, µm | largest α error |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for r in &t.rows {
+        println!(
+            "| {} | {} | {} | {} | {} | {} / {} | {} / {} | {} | {} |",
+            r.quality.as_str(),
+            f(r.wall_s),
+            f(r.peak_memory_mib),
+            e(r.phi_error),
+            e(r.max_overlap),
+            e(r.vv_profile_error),
+            e(r.vv_profile_smoothed_error),
+            e(r.lambda_profile_error_um),
+            e(r.lambda_profile_smoothed_error_um),
+            f(r.itz_thickness_error_um),
+            e(r.alpha_max_error),
+        );
+    }
+    println!("{}\n{}", t.csv.display(), t.plot.display());
+    Ok(())
 }
 
 fn sweep(cmd: SweepCommand) -> anyhow::Result<()> {

@@ -71,8 +71,14 @@ pub struct Manifest {
     pub status: &'static str,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
+    /// The `quality` preset and the keys it filled (absent without one).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub quality: Option<crate::quality::Applied>,
     /// Wall time of each stage that ran, seconds.
     pub wall_time_s: Map<String, Value>,
+    /// Peak resident memory of the process so far, MiB (Linux `VmHWM`; absent elsewhere).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peak_memory_mib: Option<f64>,
     /// Key results of each stage.
     pub results: Map<String, Value>,
 }
@@ -80,6 +86,18 @@ pub struct Manifest {
 /// Runs the scene's stages into `out`. With `only`, runs just the named stages (and the packing stage).
 pub fn run(scene: &LoadedScene, out: &Path, only: Option<&[&str]>) -> Result<Manifest> {
     ensure_dir(out)?;
+    if let Some(q) = scene.quality.quality {
+        tracing::info!(
+            "quality = \"{}\": filled {}{}",
+            q.as_str(),
+            if scene.quality.filled.is_empty() { "nothing".to_string() } else { scene.quality.filled.join(", ") },
+            if scene.quality.kept.is_empty() {
+                String::new()
+            } else {
+                format!("; the scene's own {} kept", scene.quality.kept.join(", "))
+            }
+        );
+    }
     let resolved = scene.to_toml();
     write_string_atomic(&out.join("scene.toml"), &resolved)?;
     let mut manifest = Manifest {
@@ -92,7 +110,9 @@ pub fn run(scene: &LoadedScene, out: &Path, only: Option<&[&str]>) -> Result<Man
         threads: rayon::current_num_threads(),
         status: "ok",
         error: None,
+        quality: scene.quality.quality.is_some().then(|| scene.quality.clone()),
         wall_time_s: Map::new(),
+        peak_memory_mib: None,
         results: Map::new(),
     };
     let mut ctx = RunContext {
@@ -119,11 +139,21 @@ pub fn run(scene: &LoadedScene, out: &Path, only: Option<&[&str]>) -> Result<Man
             Err(e) => {
                 manifest.status = "failed";
                 manifest.error = Some(e.to_string());
+                manifest.peak_memory_mib = peak_memory_mib();
                 write_json_atomic(&out.join("manifest.json"), &manifest)?;
                 return Err(e);
             }
         }
     }
+    manifest.peak_memory_mib = peak_memory_mib();
     write_json_atomic(&out.join("manifest.json"), &manifest)?;
     Ok(manifest)
+}
+
+/// The peak resident set size of this process, MiB: `VmHWM` of `/proc/self/status` (Linux only).
+pub fn peak_memory_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
 }

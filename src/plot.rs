@@ -16,6 +16,9 @@ use crate::io::{write_atomic, write_string_atomic};
 /// Chart size in pixels.
 pub const CHART_SIZE: (u32, u32) = (1200, 800);
 
+/// Series of at most this many points get a marker at each point (sparse data stays readable).
+pub const MARKERS_UP_TO: usize = 12;
+
 /// One curve: points (x, y) and optionally a spread band (x, low, high) drawn shaded behind it.
 #[derive(Debug, Clone, Default)]
 pub struct Series {
@@ -116,6 +119,17 @@ fn draw<DB: DrawingBackend>(
         .flat_map(|s| s.points.iter().map(|p| p.0))
         .filter(finite);
     let (x0, x1) = min_max(xs).unwrap_or((0.0, 1.0));
+    // Room for the markers of sparse series at the ends of the x axis.
+    let (x0, x1) = if chart
+        .series
+        .iter()
+        .any(|s| !s.points.is_empty() && s.points.len() <= MARKERS_UP_TO)
+    {
+        let pad = 0.03 * (x1 - x0).max(1e-12);
+        (x0 - pad, x1 + pad)
+    } else {
+        (x0, x1)
+    };
     let (y0, y1) = chart.y_range.unwrap_or_else(|| {
         let ys = chart
             .series
@@ -170,6 +184,13 @@ fn draw<DB: DrawingBackend>(
             .copied()
             .filter(|p| p.0.is_finite() && p.1.is_finite())
             .collect();
+        if points.len() <= MARKERS_UP_TO {
+            ctx.draw_series(
+                points
+                    .iter()
+                    .map(|&p| Circle::new(p, 7, colour.filled())),
+            )?;
+        }
         ctx.draw_series(LineSeries::new(points, colour.stroke_width(3)))?
             .label(&s.label)
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 30, y)], colour.stroke_width(3)));

@@ -50,6 +50,9 @@ pub struct Scene {
     /// The seed of every random stream; generated and recorded when absent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub seed: Option<u64>,
+    /// A speed/accuracy preset that fills the knobs the scene leaves out (see [`crate::quality`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quality: Option<crate::quality::Quality>,
     pub cement: Cement,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mix: Option<Mix>,
@@ -227,6 +230,8 @@ pub struct LoadedScene {
     pub dir: PathBuf,
     /// True when the seed was generated because the scene gave none.
     pub seed_generated: bool,
+    /// What the `quality` preset filled in (empty without one).
+    pub quality: crate::quality::Applied,
 }
 
 impl LoadedScene {
@@ -332,12 +337,13 @@ pub fn load(path: Option<&Path>, overrides: &[String]) -> Result<LoadedScene> {
         ),
     };
     let dir = std::path::absolute(&dir).unwrap_or(dir);
-    let scene = parse(&text, &source, overrides)?;
+    let (scene, quality) = parse(&text, &source, overrides)?;
     let mut loaded = LoadedScene {
         scene,
         source,
         dir,
         seed_generated: false,
+        quality,
     };
     if loaded.scene.seed.is_none() {
         // TOML integers are signed 64-bit: keep generated seeds below 2^63 so the resolved scene reloads.
@@ -348,20 +354,39 @@ pub fn load(path: Option<&Path>, overrides: &[String]) -> Result<LoadedScene> {
     Ok(loaded)
 }
 
-fn parse(text: &str, source: &str, overrides: &[String]) -> Result<Scene> {
+fn parse(
+    text: &str,
+    source: &str,
+    overrides: &[String],
+) -> Result<(Scene, crate::quality::Applied)> {
     let syntax = |file: String, e: toml::de::Error| Error::SceneSyntax {
         file,
         message: e.to_string().trim_end().to_string(),
     };
     if overrides.is_empty() {
-        return toml::from_str(text).map_err(|e| syntax(source.to_string(), e));
+        // Straight from the text, so that errors point at the line.
+        let scene: Scene = toml::from_str(text).map_err(|e| syntax(source.to_string(), e))?;
+        if scene.quality.is_none() {
+            return Ok((scene, crate::quality::Applied::default()));
+        }
     }
     let mut table: toml::Table = toml::from_str(text).map_err(|e| syntax(source.to_string(), e))?;
     for arg in overrides {
         apply_override(&mut table, arg)?;
     }
+    let quality = crate::quality::apply(&mut table, source)?;
     let merged = toml::to_string(&table).expect("a TOML table always serialises");
-    toml::from_str(&merged).map_err(|e| syntax(format!("{source} (after --set overrides)"), e))
+    let what = match (overrides.is_empty(), quality.quality) {
+        (true, None) => source.to_string(),
+        (false, None) => format!("{source} (after --set overrides)"),
+        (true, Some(q)) => format!("{source} (after quality = \"{}\")", q.as_str()),
+        (false, Some(q)) => format!(
+            "{source} (after --set overrides and quality = \"{}\")",
+            q.as_str()
+        ),
+    };
+    let scene = toml::from_str(&merged).map_err(|e| syntax(what, e))?;
+    Ok((scene, quality))
 }
 
 /// Applies one `key.path=value` override to a TOML table.

@@ -141,19 +141,19 @@ fn bad_sections_input_names_the_key_and_exits_2() {
     .unwrap();
     let cases = [
         (
-            base.replace("spacing_um = 0.5", "spacing_um = -1"),
+            base.replace("[sections]", "[sections]\nspacing_um = -1"),
             "sections.spacing_um",
         ),
         (
-            base.replace("spacing_um = 0.5", "spacing = 0.5"),
+            base.replace("[sections]", "[sections]\nspacing = 0.5"),
             "unknown field `spacing`",
         ),
         (
-            base.replace("spacing_um = 0.5", "spacing_um = 0.5\nside_margin_um = 500"),
+            base.replace("[sections]", "[sections]\nside_margin_um = 500"),
             "sections.side_margin_um",
         ),
         (
-            base.replace("spacing_um = 0.5", "spacing_um = 0.5\naxis = \"w\""),
+            base.replace("[sections]", "[sections]\naxis = \"w\""),
             "axis",
         ),
         (
