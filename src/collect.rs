@@ -469,6 +469,7 @@ fn plot_profiles(
                     series,
                     reference_y: q.ends_with("_norm").then_some(1.0),
                     y_range: None,
+                    legend_upper_right: false,
                 };
                 line_chart(&chart, &png, Some(&dir.join(format!("{stem}.svg"))))?;
                 written.push(png);
@@ -526,6 +527,7 @@ fn plot_profiles(
             series,
             reference_y: None,
             y_range: None,
+            legend_upper_right: false,
         };
         line_chart(&chart, &png, Some(&dir.join(format!("{stem}.svg"))))?;
         written.push(png);

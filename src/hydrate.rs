@@ -256,6 +256,7 @@ fn plot_alpha(ctx: &RunContext, rows: &[Row], ceiling: f64) -> Result<()> {
         ],
         reference_y: Some(ceiling),
         y_range: Some((0.0, 1.05)),
+        legend_upper_right: false,
     };
     line_chart(
         &chart,

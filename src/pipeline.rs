@@ -90,7 +90,11 @@ pub fn run(scene: &LoadedScene, out: &Path, only: Option<&[&str]>) -> Result<Man
         tracing::info!(
             "quality = \"{}\": filled {}{}",
             q.as_str(),
-            if scene.quality.filled.is_empty() { "nothing".to_string() } else { scene.quality.filled.join(", ") },
+            if scene.quality.filled.is_empty() {
+                "nothing".to_string()
+            } else {
+                scene.quality.filled.join(", ")
+            },
             if scene.quality.kept.is_empty() {
                 String::new()
             } else {
@@ -110,7 +114,11 @@ pub fn run(scene: &LoadedScene, out: &Path, only: Option<&[&str]>) -> Result<Man
         threads: rayon::current_num_threads(),
         status: "ok",
         error: None,
-        quality: scene.quality.quality.is_some().then(|| scene.quality.clone()),
+        quality: scene
+            .quality
+            .quality
+            .is_some()
+            .then(|| scene.quality.clone()),
         wall_time_s: Map::new(),
         peak_memory_mib: None,
         results: Map::new(),

@@ -39,6 +39,8 @@ pub struct Chart {
     pub reference_y: Option<f64>,
     /// Fixed y range; None fits the data.
     pub y_range: Option<(f64, f64)>,
+    /// Legend in the upper right corner (default: the middle of the right side).
+    pub legend_upper_right: bool,
 }
 
 /// Registers the embedded DejaVu Sans as "sans-serif" (once); every drawing with text calls it first.
@@ -185,11 +187,7 @@ fn draw<DB: DrawingBackend>(
             .filter(|p| p.0.is_finite() && p.1.is_finite())
             .collect();
         if points.len() <= MARKERS_UP_TO {
-            ctx.draw_series(
-                points
-                    .iter()
-                    .map(|&p| Circle::new(p, 7, colour.filled())),
-            )?;
+            ctx.draw_series(points.iter().map(|&p| Circle::new(p, 7, colour.filled())))?;
         }
         ctx.draw_series(LineSeries::new(points, colour.stroke_width(3)))?
             .label(&s.label)
@@ -197,6 +195,11 @@ fn draw<DB: DrawingBackend>(
     }
     if chart.series.iter().any(|s| !s.label.is_empty()) {
         ctx.configure_series_labels()
+            .position(if chart.legend_upper_right {
+                SeriesLabelPosition::UpperRight
+            } else {
+                SeriesLabelPosition::MiddleRight
+            })
             .label_font(("sans-serif", 24))
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK.mix(0.4))
@@ -239,6 +242,7 @@ mod tests {
             }],
             reference_y: Some(1.0),
             y_range: None,
+            legend_upper_right: false,
         };
         let png = dir.path().join("c.png");
         let svg = dir.path().join("c.svg");

@@ -126,34 +126,84 @@ const KNOBS: &[Knob] = &[
         Compaction,
         [F(1.0 / 30.0), F(1.0 / 60.0), F(1.0 / 120.0), F(1.0 / 240.0)],
     ),
-    knob("pack", "solver_iterations", Dynamic, [I(2), I(4), I(8), I(16)]),
+    knob(
+        "pack",
+        "solver_iterations",
+        Dynamic,
+        [I(2), I(4), I(8), I(16)],
+    ),
     knob(
         "pack",
         "shrink_rate",
         Compaction,
         [S("adaptive"), S("adaptive"), F(0.05), F(0.025)],
     ),
-    knob("pack", "max_overlap", Dynamic, [F(0.02), F(0.01), F(0.005), F(0.002)]),
+    knob(
+        "pack",
+        "max_overlap",
+        Dynamic,
+        [F(0.02), F(0.01), F(0.005), F(0.002)],
+    ),
     knob(
         "pack",
         "relax_kinetic_energy",
         Dynamic,
         [F(1e-5), F(1e-6), F(1e-7), F(1e-8)],
     ),
-    knob("hydration", "tessellation_order", Table, [I(2), I(3), I(4), I(6)]),
+    knob(
+        "hydration",
+        "tessellation_order",
+        Table,
+        [I(2), I(3), I(4), I(6)],
+    ),
     knob(
         "hydration",
         "steps_per_decade",
         Table,
         [F(20.0), F(50.0), F(100.0), F(200.0)],
     ),
-    knob("hydration", "dt_h", Table, [F(1.0), F(0.5), F(0.25), F(0.1)]),
-    knob("hydration", "voxel_um", Table, [F(2.0), F(1.0), F(0.5), F(0.5)]),
-    knob("hydration", "section_px", Table, [I(400), I(800), I(1600), I(1600)]),
-    knob("sections", "spacing_um", Table, [F(1.0), F(0.5), F(0.25), F(0.05)]),
-    knob("sections", "points_per_side", Table, [I(10), I(20), I(40), I(80)]),
-    knob("sections", "lines_per_direction", Table, [I(5), I(10), I(20), I(40)]),
-    knob("sections", "image_px", Table, [I(500), I(1000), I(2000), I(2000)]),
+    knob(
+        "hydration",
+        "dt_h",
+        Table,
+        [F(1.0), F(0.5), F(0.25), F(0.1)],
+    ),
+    knob(
+        "hydration",
+        "voxel_um",
+        Table,
+        [F(2.0), F(1.0), F(0.5), F(0.5)],
+    ),
+    knob(
+        "hydration",
+        "section_px",
+        Table,
+        [I(400), I(800), I(1600), I(1600)],
+    ),
+    knob(
+        "sections",
+        "spacing_um",
+        Table,
+        [F(1.0), F(0.5), F(0.25), F(0.05)],
+    ),
+    knob(
+        "sections",
+        "points_per_side",
+        Table,
+        [I(10), I(20), I(40), I(80)],
+    ),
+    knob(
+        "sections",
+        "lines_per_direction",
+        Table,
+        [I(5), I(10), I(20), I(40)],
+    ),
+    knob(
+        "sections",
+        "image_px",
+        Table,
+        [I(500), I(1000), I(2000), I(2000)],
+    ),
 ];
 
 /// What a preset did to a scene.
@@ -275,7 +325,8 @@ method = "compaction"
 
     #[test]
     fn packing_keys_go_only_to_the_methods_that_read_them() {
-        let rsa = loaded(&format!("quality = \"fine\"\n{BASE}").replace("\"compaction\"", "\"rsa\""));
+        let rsa =
+            loaded(&format!("quality = \"fine\"\n{BASE}").replace("\"compaction\"", "\"rsa\""));
         assert!(rsa.scene.pack.dt.is_none() && rsa.scene.pack.solver_iterations.is_none());
         assert_eq!(rsa.scene.sections.as_ref().unwrap().spacing_um, 0.25);
         let settle = format!("quality = \"fine\"\n{BASE}")
@@ -290,7 +341,10 @@ method = "compaction"
     fn an_unknown_quality_names_the_key_and_the_choices() {
         let mut t: toml::Table = toml::from_str("quality = \"best\"").unwrap();
         let e = apply(&mut t, "s.toml").unwrap_err().to_string();
-        assert!(e.contains("s.toml") && e.contains("`quality`") && e.contains("\"fine\""), "{e}");
+        assert!(
+            e.contains("s.toml") && e.contains("`quality`") && e.contains("\"fine\""),
+            "{e}"
+        );
     }
 
     #[test]

@@ -540,6 +540,7 @@ fn write_plots(out: &Path, p: &Profile, t: &SectionsTable) -> Result<Vec<String>
                 ],
                 reference_y: p.bulk.area_fraction(),
                 y_range: None,
+                legend_upper_right: false,
             },
         ),
         (
@@ -559,6 +560,7 @@ fn write_plots(out: &Path, p: &Profile, t: &SectionsTable) -> Result<Vec<String>
                 ],
                 reference_y: p.bulk.mean_free_path(),
                 y_range: capped(p.bulk.mean_free_path(), 4.0),
+                legend_upper_right: false,
             },
         ),
         (
@@ -578,6 +580,7 @@ fn write_plots(out: &Path, p: &Profile, t: &SectionsTable) -> Result<Vec<String>
                 ],
                 reference_y: p.bulk.bond_capacity(),
                 y_range: None,
+                legend_upper_right: false,
             },
         ),
         (
@@ -596,6 +599,7 @@ fn write_plots(out: &Path, p: &Profile, t: &SectionsTable) -> Result<Vec<String>
                 ],
                 reference_y: None,
                 y_range: None,
+                legend_upper_right: false,
             },
         ),
         (
@@ -614,6 +618,7 @@ fn write_plots(out: &Path, p: &Profile, t: &SectionsTable) -> Result<Vec<String>
                     .collect(),
                 reference_y: None,
                 y_range: None,
+                legend_upper_right: false,
             },
         ),
     ];
@@ -635,6 +640,7 @@ fn write_plots(out: &Path, p: &Profile, t: &SectionsTable) -> Result<Vec<String>
             ],
             reference_y: Some(1.0),
             y_range: Some((0.0, 2.5)),
+            legend_upper_right: false,
         },
     ));
     let mut files = Vec::new();

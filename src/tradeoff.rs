@@ -130,9 +130,19 @@ pub fn run(o: &Options) -> Result<Tradeoff> {
         let dir = o.out.join(q.as_str());
         let sha = format!("{:x}", Sha256::digest(loaded.to_toml().as_bytes()));
         if finished(&dir, &sha) {
-            tracing::info!("tradeoff {}/4: {} already measured in {}", i + 1, q.as_str(), dir.display());
+            tracing::info!(
+                "tradeoff {}/4: {} already measured in {}",
+                i + 1,
+                q.as_str(),
+                dir.display()
+            );
         } else {
-            tracing::info!("tradeoff {}/4: running {} into {}", i + 1, q.as_str(), dir.display());
+            tracing::info!(
+                "tradeoff {}/4: running {} into {}",
+                i + 1,
+                q.as_str(),
+                dir.display()
+            );
             spawn(o, &set, &dir)?;
         }
         measured.push(measure(&dir, &loaded)?);
@@ -212,7 +222,10 @@ fn spawn(o: &Options, set: &[String], dir: &Path) -> Result<()> {
     if !status.success() && !dir.join("manifest.json").exists() {
         return Err(Error::Run {
             stage: "tradeoff",
-            message: format!("{} ended with {status} before writing its manifest", dir.display()),
+            message: format!(
+                "{} ended with {status} before writing its manifest",
+                dir.display()
+            ),
         });
     }
     Ok(())
@@ -248,7 +261,12 @@ fn measure(dir: &Path, scene: &LoadedScene) -> Result<Measured> {
             .map(|(a, b)| a.max(b)),
         ..Measured::default()
     };
-    if let Some(t) = scene.scene.sections.as_ref().filter(|_| r["sections"].is_object()) {
+    if let Some(t) = scene
+        .scene
+        .sections
+        .as_ref()
+        .filter(|_| r["sections"].is_object())
+    {
         out.sections = read_profile(&dir.join("profile.csv"))?;
         let axis = match r["sections"]["axis"].as_str() {
             Some("y") => 1,
@@ -335,8 +353,7 @@ fn read_itz(path: &Path) -> Result<Vec<(String, Option<f64>)>> {
 fn smoothed(rows: &[Section], width: f64, half: f64) -> Vec<Section> {
     rows.iter()
         .map(|r| {
-            let reach =
-                (0.5 * width.max(0.0)).min(r.d).min(half - r.d).max(0.0) * (1.0 + 1e-12);
+            let reach = (0.5 * width.max(0.0)).min(r.d).min(half - r.d).max(0.0) * (1.0 + 1e-12);
             let (mut w, mut a, mut s) = (0.0, 0.0, 0.0);
             let mut defined = true;
             for o in rows.iter().filter(|o| (o.d - r.d).abs() <= reach) {
@@ -465,7 +482,13 @@ fn compare(q: Quality, m: &Measured, r: &Measured, from: f64) -> Row {
         vv_profile_error: profile_error(&m.sections, &r.sections, from, false, |s| s.area),
         vv_profile_smoothed_error: profile_error(&m.smoothed, &r.smoothed, from, false, |s| s.area),
         lambda_profile_error_um: profile_error(&m.sections, &r.sections, from, false, lambda),
-        lambda_profile_smoothed_error_um: profile_error(&m.smoothed, &r.smoothed, from, false, lambda),
+        lambda_profile_smoothed_error_um: profile_error(
+            &m.smoothed,
+            &r.smoothed,
+            from,
+            false,
+            lambda,
+        ),
         lambda_profile_relative_error: profile_error(&m.sections, &r.sections, from, true, lambda),
         itz_thickness_um,
         itz_thickness_error_um,
@@ -580,13 +603,21 @@ fn write_plot(png: &Path, svg: &Path, rows: &[Row], name: &str) -> Result<()> {
             })
         })
         .collect();
+    // Room above the data for the legend.
+    let ys = series.iter().flat_map(|s| s.points.iter().map(|p| p.1));
+    let y_range = ys
+        .fold(None, |acc: Option<(f64, f64)>, y| {
+            Some(acc.map_or((y, y), |(lo, hi)| (lo.min(y), hi.max(y))))
+        })
+        .map(|(lo, hi)| (lo - 0.2, hi + 0.2 + 0.6 * (hi - lo).max(0.5)));
     let chart = Chart {
         title: format!("{name}: error against the reference vs wall time (draft, standard, fine)"),
         x_label: "log10(wall time / s)".into(),
         y_label: "log10 |error|".into(),
         series,
         reference_y: None,
-        y_range: None,
+        y_range,
+        legend_upper_right: true,
     };
     line_chart(&chart, png, Some(svg))
 }
@@ -607,13 +638,22 @@ mod tests {
     #[test]
     fn a_linear_profile_interpolates_without_error() {
         // p = 0.1 + 0.01 d sampled at 0.5, 1.5, …; q the same line at a finer spacing: no error.
-        let p: Vec<Section> = (0..20).map(|i| sec(0.5 + i as f64, 0.1 + 0.01 * (0.5 + i as f64))).collect();
-        let q: Vec<Section> = (0..200).map(|i| sec(0.05 + 0.1 * i as f64, 0.1 + 0.01 * (0.05 + 0.1 * i as f64))).collect();
+        let p: Vec<Section> = (0..20)
+            .map(|i| sec(0.5 + i as f64, 0.1 + 0.01 * (0.5 + i as f64)))
+            .collect();
+        let q: Vec<Section> = (0..200)
+            .map(|i| sec(0.05 + 0.1 * i as f64, 0.1 + 0.01 * (0.05 + 0.1 * i as f64)))
+            .collect();
         assert!(profile_error(&p, &q, 0.0, false, |s| s.area).unwrap() < 1e-12);
         // A step of 0.3 at d = 10 in q: the coarse line misses it by 0.3 right after the step.
         let q2: Vec<Section> = q
             .iter()
-            .map(|s| sec(s.d, s.area.unwrap() + if s.d > 10.0 && s.d < 10.5 { 0.3 } else { 0.0 }))
+            .map(|s| {
+                sec(
+                    s.d,
+                    s.area.unwrap() + if s.d > 10.0 && s.d < 10.5 { 0.3 } else { 0.0 },
+                )
+            })
             .collect();
         assert!((profile_error(&p, &q2, 0.0, false, |s| s.area).unwrap() - 0.3).abs() < 1e-9);
         // Rows of q outside p's span are not compared.
@@ -627,7 +667,9 @@ mod tests {
     #[test]
     fn pooling_narrows_at_the_wall_and_at_the_centre() {
         // Rows 0.25, 0.75, …, 9.75 in a box of half-length 10; a 5 µm window.
-        let rows: Vec<Section> = (0..20).map(|i| sec(0.25 + 0.5 * i as f64, i as f64)).collect();
+        let rows: Vec<Section> = (0..20)
+            .map(|i| sec(0.25 + 0.5 * i as f64, i as f64))
+            .collect();
         let s = smoothed(&rows, 5.0, 10.0);
         // At the wall only the row itself fits (reach 0.25 ⇒ |Δd| ≤ 0.25).
         assert_eq!(s[0].area, Some(0.0));
@@ -643,14 +685,20 @@ mod tests {
             status: "ok".into(),
             phi: Some(0.5),
             alpha: vec![(0.0, 0.0), (77.0, 0.4)],
-            itz: vec![("area_fraction".into(), Some(3.0)), ("surface_density".into(), Some(2.0))],
+            itz: vec![
+                ("area_fraction".into(), Some(3.0)),
+                ("surface_density".into(), Some(2.0)),
+            ],
             ..Measured::default()
         };
         let m = Measured {
             status: "ok".into(),
             phi: Some(0.49),
             alpha: vec![(0.0, 0.0), (77.0, 0.43)],
-            itz: vec![("area_fraction".into(), None), ("surface_density".into(), Some(2.5))],
+            itz: vec![
+                ("area_fraction".into(), None),
+                ("surface_density".into(), Some(2.5)),
+            ],
             ..Measured::default()
         };
         let row = compare(Quality::Draft, &m, &reference, 0.0);
