@@ -470,6 +470,7 @@ fn plot_profiles(
                     reference_y: q.ends_with("_norm").then_some(1.0),
                     y_range: None,
                     legend_upper_right: false,
+                    x_marks: Vec::new(),
                 };
                 line_chart(&chart, &png, Some(&dir.join(format!("{stem}.svg"))))?;
                 written.push(png);
@@ -528,6 +529,7 @@ fn plot_profiles(
             reference_y: None,
             y_range: None,
             legend_upper_right: false,
+            x_marks: Vec::new(),
         };
         line_chart(&chart, &png, Some(&dir.join(format!("{stem}.svg"))))?;
         written.push(png);

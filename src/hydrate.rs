@@ -257,6 +257,7 @@ fn plot_alpha(ctx: &RunContext, rows: &[Row], ceiling: f64) -> Result<()> {
         reference_y: Some(ceiling),
         y_range: Some((0.0, 1.05)),
         legend_upper_right: false,
+        x_marks: Vec::new(),
     };
     line_chart(
         &chart,

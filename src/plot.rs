@@ -9,6 +9,7 @@ use std::sync::Once;
 
 use plotters::prelude::*;
 use plotters::style::FontStyle;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::error::{Error, Result};
 use crate::io::{write_atomic, write_string_atomic};
@@ -41,6 +42,8 @@ pub struct Chart {
     pub y_range: Option<(f64, f64)>,
     /// Legend in the upper right corner (default: the middle of the right side).
     pub legend_upper_right: bool,
+    /// Labelled vertical marks: a dotted line at each x with its label at the foot.
+    pub x_marks: Vec<(f64, String)>,
 }
 
 /// Registers the embedded DejaVu Sans as "sans-serif" (once); every drawing with text calls it first.
@@ -169,6 +172,29 @@ fn draw<DB: DrawingBackend>(
             BLACK.mix(0.6).stroke_width(2),
         ))?;
     }
+    for (x, label) in &chart.x_marks {
+        ctx.draw_series(DashedLineSeries::new(
+            [(*x, y0), (*x, y1)],
+            4,
+            6,
+            BLACK.mix(0.35).stroke_width(1),
+        ))?;
+        // Labels sit just above the x axis, on the inner side of their line.
+        let h = if *x > 0.5 * (x0 + x1) {
+            HPos::Right
+        } else {
+            HPos::Left
+        };
+        let grey = BLACK.mix(0.7);
+        let style = TextStyle::from(("sans-serif", 24).into_font())
+            .color(&grey)
+            .pos(Pos::new(h, VPos::Bottom));
+        ctx.draw_series(std::iter::once(Text::new(
+            label.clone(),
+            (*x, y0 + 0.02 * (y1 - y0)),
+            style,
+        )))?;
+    }
     for (i, s) in chart.series.iter().enumerate() {
         let colour = palette(i);
         if !s.band.is_empty() {
@@ -243,6 +269,7 @@ mod tests {
             reference_y: Some(1.0),
             y_range: None,
             legend_upper_right: false,
+            x_marks: Vec::new(),
         };
         let png = dir.path().join("c.png");
         let svg = dir.path().join("c.svg");

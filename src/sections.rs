@@ -541,6 +541,7 @@ fn write_plots(out: &Path, p: &Profile, t: &SectionsTable) -> Result<Vec<String>
                 reference_y: p.bulk.area_fraction(),
                 y_range: None,
                 legend_upper_right: false,
+                x_marks: Vec::new(),
             },
         ),
         (
@@ -561,6 +562,7 @@ fn write_plots(out: &Path, p: &Profile, t: &SectionsTable) -> Result<Vec<String>
                 reference_y: p.bulk.mean_free_path(),
                 y_range: capped(p.bulk.mean_free_path(), 4.0),
                 legend_upper_right: false,
+                x_marks: Vec::new(),
             },
         ),
         (
@@ -581,6 +583,7 @@ fn write_plots(out: &Path, p: &Profile, t: &SectionsTable) -> Result<Vec<String>
                 reference_y: p.bulk.bond_capacity(),
                 y_range: None,
                 legend_upper_right: false,
+                x_marks: Vec::new(),
             },
         ),
         (
@@ -600,6 +603,7 @@ fn write_plots(out: &Path, p: &Profile, t: &SectionsTable) -> Result<Vec<String>
                 reference_y: None,
                 y_range: None,
                 legend_upper_right: false,
+                x_marks: Vec::new(),
             },
         ),
         (
@@ -619,6 +623,7 @@ fn write_plots(out: &Path, p: &Profile, t: &SectionsTable) -> Result<Vec<String>
                 reference_y: None,
                 y_range: None,
                 legend_upper_right: false,
+                x_marks: Vec::new(),
             },
         ),
     ];
@@ -641,6 +646,7 @@ fn write_plots(out: &Path, p: &Profile, t: &SectionsTable) -> Result<Vec<String>
             reference_y: Some(1.0),
             y_range: Some((0.0, 2.5)),
             legend_upper_right: false,
+            x_marks: Vec::new(),
         },
     ));
     let mut files = Vec::new();

@@ -572,13 +572,16 @@ fn write_csv(path: &Path, rows: &[Row]) -> Result<()> {
     })
 }
 
+/// A headline error of a row.
+type Metric = fn(&Row) -> Option<f64>;
+
 /// log10 error against log10 wall time, one series per headline result, the presets but the reference.
 fn write_plot(png: &Path, svg: &Path, rows: &[Row], name: &str) -> Result<()> {
     let presets: Vec<&Row> = rows
         .iter()
         .filter(|r| r.quality != Quality::Reference && r.status == "ok")
         .collect();
-    let metrics: [(&str, fn(&Row) -> Option<f64>); 6] = [
+    let metrics: [(&str, Metric); 6] = [
         ("φ (final volume fraction)", |r| r.phi_error),
         ("V_V profile, single sections", |r| r.vv_profile_error),
         ("V_V profile, pooled", |r| r.vv_profile_smoothed_error),
@@ -596,6 +599,9 @@ fn write_plot(png: &Path, svg: &Path, rows: &[Row], name: &str) -> Result<()> {
                     (t > 0.0 && e > 0.0).then(|| (t.log10(), e.log10()))
                 })
                 .collect();
+            // In order of time: the line is the frontier whichever preset is faster.
+            let mut points = points;
+            points.sort_by(|a, b| a.0.total_cmp(&b.0));
             (!points.is_empty()).then(|| Series {
                 label: label.to_string(),
                 points,
@@ -603,21 +609,28 @@ fn write_plot(png: &Path, svg: &Path, rows: &[Row], name: &str) -> Result<()> {
             })
         })
         .collect();
-    // Room above the data for the legend.
+    // Room above the data for the legend, and below it for the presets' names.
     let ys = series.iter().flat_map(|s| s.points.iter().map(|p| p.1));
     let y_range = ys
         .fold(None, |acc: Option<(f64, f64)>, y| {
             Some(acc.map_or((y, y), |(lo, hi)| (lo.min(y), hi.max(y))))
         })
-        .map(|(lo, hi)| (lo - 0.2, hi + 0.2 + 0.6 * (hi - lo).max(0.5)));
+        .map(|(lo, hi)| {
+            let span = (hi - lo).max(0.5);
+            (lo - 0.2 - 0.12 * span, hi + 0.2 + 0.6 * span)
+        });
     let chart = Chart {
-        title: format!("{name}: error against the reference vs wall time (draft, standard, fine)"),
+        title: format!("{name}: error of each preset against the reference, by wall time"),
         x_label: "log10(wall time / s)".into(),
         y_label: "log10 |error|".into(),
         series,
         reference_y: None,
         y_range,
         legend_upper_right: true,
+        x_marks: presets
+            .iter()
+            .filter_map(|r| Some((r.wall_s.filter(|t| *t > 0.0)?.log10(), format!(" {} ", r.quality.as_str()))))
+            .collect(),
     };
     line_chart(&chart, png, Some(svg))
 }
