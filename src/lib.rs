@@ -8,7 +8,8 @@
 //! distributions); [`packing`] (sphere packings and their files), [`grid`] and [`contacts`] (neighbour
 //! search, overlap diagnostics); [`rsa`] (static random sequential addition); [`scene`] (scene files);
 //! [`pack`] and [`pipeline`] (the stages of a run and the manifest); [`study`], [`collect`] and
-//! [`slurm`] (batch studies); [`plot`] and [`progress`].
+//! [`slurm`] (batch studies); [`quality`] and [`tradeoff`] (speed/accuracy presets and their measured
+//! frontier); [`plot`] and [`progress`].
 
 pub mod bench_pack;
 pub mod collect;

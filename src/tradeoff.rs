@@ -629,7 +629,12 @@ fn write_plot(png: &Path, svg: &Path, rows: &[Row], name: &str) -> Result<()> {
         legend_upper_right: true,
         x_marks: presets
             .iter()
-            .filter_map(|r| Some((r.wall_s.filter(|t| *t > 0.0)?.log10(), format!(" {} ", r.quality.as_str()))))
+            .filter_map(|r| {
+                Some((
+                    r.wall_s.filter(|t| *t > 0.0)?.log10(),
+                    format!(" {} ", r.quality.as_str()),
+                ))
+            })
             .collect(),
     };
     line_chart(&chart, png, Some(svg))
