@@ -187,7 +187,7 @@ fn main() -> ExitCode {
         eprintln!("error: --threads {n}: {e}");
         return ExitCode::from(2);
     }
-    match execute(cli.command, cli.threads) {
+    match execute(cli.command, cli.threads, cli.quiet) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
@@ -199,7 +199,7 @@ fn main() -> ExitCode {
     }
 }
 
-fn execute(command: Command, threads: Option<usize>) -> anyhow::Result<()> {
+fn execute(command: Command, threads: Option<usize>, quiet: bool) -> anyhow::Result<()> {
     match command {
         Command::Run { scene, out, args } => run_stages(scene.as_deref(), out, &args, None),
         Command::Pack { scene, out, args } => run_stages(Some(&scene), out, &args, Some(&["pack"])),
@@ -212,7 +212,7 @@ fn execute(command: Command, threads: Option<usize>) -> anyhow::Result<()> {
         Command::Hydrate { scene, out, args } => {
             run_stages(Some(&scene), out, &args, Some(&["pack", "hydration"]))
         }
-        Command::Tradeoff { scene, out, args } => tradeoff(scene, out, &args, threads),
+        Command::Tradeoff { scene, out, args } => tradeoff(scene, out, &args, threads, quiet),
         Command::Sweep(cmd) => sweep(cmd),
         Command::BenchPack {
             scene,
@@ -252,6 +252,7 @@ fn tradeoff(
     out: Option<PathBuf>,
     args: &SceneArgs,
     threads: Option<usize>,
+    quiet: bool,
 ) -> anyhow::Result<()> {
     let name = scene::load(scene.as_deref(), &args.set)?.scene.name;
     let options = spacepack::tradeoff::Options {
@@ -260,22 +261,24 @@ fn tradeoff(
         out: out.unwrap_or_else(|| Path::new("out").join(format!("{name}-tradeoff"))),
         exe: std::env::current_exe()?,
         threads,
+        quiet,
     };
     let t = spacepack::tradeoff::run(&options)?;
     let f = |v: Option<f64>| v.map_or("–".to_string(), |x| format!("{x:.3}"));
     let e = |v: Option<f64>| v.map_or("–".to_string(), |x| format!("{x:.2e}"));
     println!(
-        "| quality | wall s | peak MiB | φ error | max overlap | V_V profile error (single / pooled) | λ profile error, µm (single / pooled) | ITZ thickness error, µm | largest α error |"
+        "| quality | wall s | peak MiB | φ error | max overlap | contacts/sphere error | V_V profile error (single / pooled) | λ profile error, µm (single / pooled) | ITZ thickness error, µm | largest α error |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     for r in &t.rows {
         println!(
-            "| {} | {} | {} | {} | {} | {} / {} | {} / {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} / {} | {} / {} | {} | {} |",
             r.quality.as_str(),
             f(r.wall_s),
             f(r.peak_memory_mib),
             e(r.phi_error),
             e(r.max_overlap),
+            f(r.coordination_error),
             e(r.vv_profile_error),
             e(r.vv_profile_smoothed_error),
             e(r.lambda_profile_error_um),

@@ -4,8 +4,9 @@
 //! fine, every run with the same seed, each as its own `spacepack run` process in `<out>/<quality>/` (so
 //! that its peak memory is its own), and compares each headline result with the reference's:
 //!
-//! * packing: the final volume fraction φ (`volume_fraction_corrected`, overlaps subtracted) and the largest
-//!   overlap (pair or wall, relative to the smaller radius): |x − x_ref|;
+//! * packing: the final volume fraction φ (`volume_fraction_corrected`, overlaps subtracted), the largest
+//!   overlap (pair or wall, relative to the smaller radius) and the contacts per sphere (gap ≤ 1 % of the
+//!   smaller radius): |x − x_ref|;
 //! * sections: the profiles of the area fraction A_A (= V_V) and of the mean free path λ = 4(1 − A_A)/S_V
 //!   (µm): the largest |p(d) − p_ref(d)| over the reference's section distances d that the coarser profile
 //!   spans from the coarsest preset's first section on (so every preset is compared over the same
@@ -52,6 +53,8 @@ pub struct Options {
     pub exe: PathBuf,
     /// `--threads` for each run.
     pub threads: Option<usize>,
+    /// Run each preset with `-q` (else its log and progress bar show, as for `spacepack run`).
+    pub quiet: bool,
 }
 
 /// One section row of `profile.csv`: distance (µm), planes pooled, A_A, S_V (1/µm).
@@ -71,6 +74,7 @@ struct Measured {
     peak_memory_mib: Option<f64>,
     phi: Option<f64>,
     max_overlap: Option<f64>,
+    coordination: Option<f64>,
     sections: Vec<Section>,
     smoothed: Vec<Section>,
     /// The ITZ table: quantity and thickness (None: not settled).
@@ -90,6 +94,9 @@ pub struct Row {
     pub phi_error: Option<f64>,
     pub max_overlap: Option<f64>,
     pub max_overlap_error: Option<f64>,
+    /// Contacts per sphere (gap ≤ 1 % of the smaller radius, as in manifest.json).
+    pub coordination: Option<f64>,
+    pub coordination_error: Option<f64>,
     pub vv_profile_error: Option<f64>,
     pub vv_profile_smoothed_error: Option<f64>,
     pub lambda_profile_error_um: Option<f64>,
@@ -203,7 +210,9 @@ fn finished(dir: &Path, sha: &str) -> bool {
 
 fn spawn(o: &Options, set: &[String], dir: &Path) -> Result<()> {
     let mut cmd = Command::new(&o.exe);
-    cmd.arg("-q");
+    if o.quiet {
+        cmd.arg("-q");
+    }
     if let Some(n) = o.threads {
         cmd.arg("--threads").arg(n.to_string());
     }
@@ -259,6 +268,7 @@ fn measure(dir: &Path, scene: &LoadedScene) -> Result<Measured> {
         max_overlap: num(&diag["max_overlap_rel"])
             .zip(num(&diag["max_wall_penetration_rel"]))
             .map(|(a, b)| a.max(b)),
+        coordination: num(&diag["coordination"]),
         ..Measured::default()
     };
     if let Some(t) = scene
@@ -479,6 +489,8 @@ fn compare(q: Quality, m: &Measured, r: &Measured, from: f64) -> Row {
         phi_error: diff(m.phi, r.phi),
         max_overlap: m.max_overlap,
         max_overlap_error: diff(m.max_overlap, r.max_overlap),
+        coordination: m.coordination,
+        coordination_error: diff(m.coordination, r.coordination),
         vv_profile_error: profile_error(&m.sections, &r.sections, from, false, |s| s.area),
         vv_profile_smoothed_error: profile_error(&m.smoothed, &r.smoothed, from, false, |s| s.area),
         lambda_profile_error_um: profile_error(&m.sections, &r.sections, from, false, lambda),
@@ -529,6 +541,8 @@ fn write_csv(path: &Path, rows: &[Row]) -> Result<()> {
         "lambda_profile_relative_error",
         "itz_thickness_um",
         "itz_thickness_error_um",
+        "coordination",
+        "coordination_error",
     ]
     .map(String::from)
     .to_vec();
@@ -557,6 +571,8 @@ fn write_csv(path: &Path, rows: &[Row]) -> Result<()> {
                     r.lambda_profile_relative_error,
                     r.itz_thickness_um,
                     r.itz_thickness_error_um,
+                    r.coordination,
+                    r.coordination_error,
                 ]
                 .map(cell),
             );
@@ -581,8 +597,9 @@ fn write_plot(png: &Path, svg: &Path, rows: &[Row], name: &str) -> Result<()> {
         .iter()
         .filter(|r| r.quality != Quality::Reference && r.status == "ok")
         .collect();
-    let metrics: [(&str, Metric); 6] = [
+    let metrics: [(&str, Metric); 7] = [
         ("φ (final volume fraction)", |r| r.phi_error),
+        ("contacts per sphere", |r| r.coordination_error),
         ("V_V profile, single sections", |r| r.vv_profile_error),
         ("V_V profile, pooled", |r| r.vv_profile_smoothed_error),
         ("λ profile, relative", |r| r.lambda_profile_relative_error),

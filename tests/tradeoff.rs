@@ -9,7 +9,7 @@ use std::path::Path;
 
 use common::{scene, spacepack, stderr};
 
-const HEADER: &str = "quality,status,wall_s,peak_memory_mib,phi,phi_error,max_overlap,max_overlap_error,vv_profile_error,vv_profile_smoothed_error,lambda_profile_error_um,lambda_profile_smoothed_error_um,lambda_profile_relative_error,itz_thickness_um,itz_thickness_error_um";
+const HEADER: &str = "quality,status,wall_s,peak_memory_mib,phi,phi_error,max_overlap,max_overlap_error,vv_profile_error,vv_profile_smoothed_error,lambda_profile_error_um,lambda_profile_smoothed_error_um,lambda_profile_relative_error,itz_thickness_um,itz_thickness_error_um,coordination,coordination_error";
 
 /// Runs the tradeoff of a shipped scene; returns each preset's row as column → value.
 fn tradeoff(name: &str, out: &Path) -> HashMap<String, HashMap<String, String>> {
@@ -128,6 +128,10 @@ fn compaction_standard_keeps_its_promise() {
     within(&rows, "draft", "max_overlap", 0.02);
     within(&rows, "fine", "max_overlap", 0.005);
     within(&rows, "reference", "max_overlap", 0.002);
+    // Contacts per sphere converge as the relaxation tightens (0.245, 0.095, 0.040 measured).
+    within(&rows, "standard", "coordination_error", 0.2);
+    let c = |q: &str| get(&rows[q], "coordination_error");
+    assert!(c("fine") < c("standard") && c("standard") < c("draft"));
     // No [sections] or [hydration]: those columns stay empty.
     assert_eq!(rows["standard"]["vv_profile_error"], "");
     assert_eq!(rows["standard"]["alpha_max_error"], "");
