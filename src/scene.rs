@@ -4,7 +4,8 @@
 //! the number of particles and the water/cement ratio or the volume fraction) and how the packing is made
 //! (`[pack]`). Each later stage runs only if its table is present. Unknown keys are errors; every error names
 //! the file, the key and what is allowed. `--set key.path=value` overrides any key; the value is read as a
-//! TOML value (`--set mix.particles=500`, `--set pack.method=rsa` or `--set 'pack.method="rsa"'`).
+//! TOML value (`--set mix.particles=500`, `--set pack.method=rsa` or `--set 'pack.method="rsa"'`). A top-level
+//! `quality` then fills the speed/accuracy knobs the scene leaves out ([`crate::quality`]).
 //!
 //! The volume fraction follows from the water/cement mass ratio as φ = 1 / (1 + ρc·(w/c)/ρw), ρw = 1 g/cm³
 //! (seed paper, section 3.1); the box edge follows from the sampled solid volume: L = (Σ V_i / φ)^(1/3).

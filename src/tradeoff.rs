@@ -25,7 +25,7 @@
 //! Outputs in `<out>`: `tradeoff.csv` (one row per preset; columns in the README, "Speed and accuracy") and
 //! `tradeoff.png`/`.svg` (log10 error against log10 wall time). A preset whose `manifest.json` already
 //! holds a finished run of the same resolved scene (same SHA-256) is not run again, so an interrupted
-//! tradeoff resumes.
+//! tradeoff resumes (a scene without a seed takes the one its first runs drew).
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -114,8 +114,6 @@ pub struct Row {
 #[derive(Debug, Clone)]
 pub struct Tradeoff {
     pub rows: Vec<Row>,
-    /// Preset keys the scene sets itself (kept at its value by every preset, so not measured).
-    pub kept: Vec<String>,
     pub csv: PathBuf,
     pub plot: PathBuf,
 }
@@ -124,11 +122,22 @@ pub struct Tradeoff {
 pub fn run(o: &Options) -> Result<Tradeoff> {
     let base = scene::load(o.scene.as_deref(), &o.overrides)?;
     ensure_dir(&o.out)?;
+    // One seed for every preset; a scene without one resumes with the seed its first runs drew.
+    let seed = if base.seed_generated {
+        Quality::ALL
+            .iter()
+            .find_map(|q| {
+                read_json(&o.out.join(q.as_str()).join("manifest.json"))?["seed"].as_u64()
+            })
+            .unwrap_or(base.seed())
+    } else {
+        base.seed()
+    };
     let mut measured = Vec::new();
     let mut kept = Vec::new();
     for (i, q) in Quality::ALL.into_iter().enumerate() {
         let mut set = o.overrides.clone();
-        set.push(format!("seed={}", base.seed()));
+        set.push(format!("seed={seed}"));
         set.push(format!("quality=\"{}\"", q.as_str()));
         let loaded = scene::load(o.scene.as_deref(), &set)?;
         if q == Quality::Standard {
@@ -190,12 +199,7 @@ pub fn run(o: &Options) -> Result<Tradeoff> {
             ),
         });
     }
-    Ok(Tradeoff {
-        rows,
-        kept,
-        csv,
-        plot,
-    })
+    Ok(Tradeoff { rows, csv, plot })
 }
 
 fn read_json(path: &Path) -> Option<Value> {

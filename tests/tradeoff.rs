@@ -154,3 +154,36 @@ fn an_unknown_quality_is_refused_with_the_choices() {
         "{e}"
     );
 }
+
+#[test]
+fn a_scene_without_a_seed_resumes_with_the_seed_it_drew() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(scene("quickstart.toml"))
+        .unwrap()
+        .replace("seed = 1\n", "");
+    let path = dir.path().join("unseeded.toml");
+    std::fs::write(&path, text).unwrap();
+    let out = dir.path().join("t");
+    let run = || {
+        let o = spacepack(&[
+            "-q",
+            "tradeoff",
+            &path.display().to_string(),
+            "--out",
+            &out.display().to_string(),
+            "--set",
+            "mix.particles=300",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let m: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.join("reference").join("manifest.json")).unwrap(),
+        )
+        .unwrap();
+        (
+            m["seed"].as_u64().unwrap(),
+            m["wall_time_s"]["pack"].as_f64().unwrap(),
+        )
+    };
+    // The second call finds the four runs of the drawn seed and reruns none (same recorded times).
+    assert_eq!(run(), run());
+}
