@@ -592,6 +592,18 @@ fn write_csv(path: &Path, rows: &[Row]) -> Result<()> {
     })
 }
 
+/// A snapshot time for a legend: hours below 2 days, days below a year, else years.
+fn age(t: f64) -> String {
+    let round = |x: f64| (x * 10.0).round() / 10.0;
+    if t < 48.0 {
+        format!("{} h", round(t))
+    } else if t < 8760.0 {
+        format!("{} d", round(t / 24.0))
+    } else {
+        format!("{} y", round(t / 8760.0))
+    }
+}
+
 /// A headline error of a row.
 type Metric = fn(&Row) -> Option<f64>;
 
@@ -601,35 +613,43 @@ fn write_plot(png: &Path, svg: &Path, rows: &[Row], name: &str) -> Result<()> {
         .iter()
         .filter(|r| r.quality != Quality::Reference && r.status == "ok")
         .collect();
-    let metrics: [(&str, Metric); 7] = [
+    let metrics: [(&str, Metric); 6] = [
         ("φ (final volume fraction)", |r| r.phi_error),
         ("contacts per sphere", |r| r.coordination_error),
         ("V_V profile, single sections", |r| r.vv_profile_error),
         ("V_V profile, pooled", |r| r.vv_profile_smoothed_error),
         ("λ profile, relative", |r| r.lambda_profile_relative_error),
         ("ITZ thickness (µm)", |r| r.itz_thickness_error_um),
-        ("α at the snapshots (largest)", |r| r.alpha_max_error),
     ];
-    let series: Vec<Series> = metrics
-        .iter()
-        .filter_map(|(label, f)| {
-            let points: Vec<(f64, f64)> = presets
-                .iter()
-                .filter_map(|r| {
-                    let (t, e) = (r.wall_s?, f(r)?);
-                    (t > 0.0 && e > 0.0).then(|| (t.log10(), e.log10()))
-                })
-                .collect();
-            // In order of time: the line is the frontier whichever preset is faster.
-            let mut points = points;
-            points.sort_by(|a, b| a.0.total_cmp(&b.0));
-            (!points.is_empty()).then(|| Series {
-                label: label.to_string(),
-                points,
-                band: Vec::new(),
+    let curve = |label: String, f: &dyn Fn(&Row) -> Option<f64>| {
+        let mut points: Vec<(f64, f64)> = presets
+            .iter()
+            .filter_map(|r| {
+                let (t, e) = (r.wall_s?, f(r)?);
+                (t > 0.0 && e > 0.0).then(|| (t.log10(), e.log10()))
             })
+            .collect();
+        // In order of time: the line is the frontier whichever preset is faster.
+        points.sort_by(|a, b| a.0.total_cmp(&b.0));
+        (!points.is_empty()).then_some(Series {
+            label,
+            points,
+            band: Vec::new(),
         })
+    };
+    let mut series: Vec<Series> = metrics
+        .iter()
+        .filter_map(|(label, f)| curve(label.to_string(), f))
         .collect();
+    // One curve per snapshot time: early and late α converge differently.
+    let times: Vec<f64> = rows
+        .last()
+        .map(|r| r.alpha.iter().map(|a| a.0).collect())
+        .unwrap_or_default();
+    series.extend(times.iter().filter_map(|&t| {
+        let at = move |r: &Row| r.alpha.iter().find(|a| (a.0 - t).abs() < 1e-9)?.2;
+        curve(format!("α at {}", age(t)), &at)
+    }));
     // Room above the data for the legend, and below it for the presets' names.
     let ys = series.iter().flat_map(|s| s.points.iter().map(|p| p.1));
     let y_range = ys
@@ -716,6 +736,14 @@ mod tests {
         assert!((s[10].area.unwrap() - 10.0).abs() < 1e-12 && s[10].planes == 22.0);
         // At the centre (d = 9.75) the reach is 0.25: the row alone.
         assert_eq!(s[19].area, Some(19.0));
+    }
+
+    #[test]
+    fn snapshot_ages_read_as_people_say_them() {
+        assert_eq!(age(77.0), "3.2 d");
+        assert_eq!(age(672.0), "28 d");
+        assert_eq!(age(87_600.0), "10 y");
+        assert_eq!(age(12.0), "12 h");
     }
 
     #[test]
