@@ -34,6 +34,7 @@ use std::process::Command;
 use serde_json::Value;
 use sha2::{Digest, Sha256};
 
+use crate::collect::{Table, read_table};
 use crate::error::{Error, Result};
 use crate::io::{ensure_dir, write_atomic};
 use crate::plot::{Chart, Series, line_chart};
@@ -301,64 +302,49 @@ fn measure(dir: &Path, scene: &LoadedScene) -> Result<Measured> {
     Ok(out)
 }
 
-fn csv_reader(path: &Path) -> Result<(csv::Reader<std::fs::File>, csv::StringRecord)> {
-    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let mut reader = csv::Reader::from_reader(file);
-    let headers = reader
-        .headers()
-        .map_err(|e| Error::InputFile {
-            file: path.to_path_buf(),
-            message: e.to_string(),
-        })?
-        .clone();
-    Ok((reader, headers))
-}
-
-fn column(path: &Path, headers: &csv::StringRecord, name: &str) -> Result<usize> {
-    headers
-        .iter()
-        .position(|h| h == name)
-        .ok_or_else(|| Error::InputFile {
-            file: path.to_path_buf(),
-            message: format!("no column `{name}`"),
-        })
+/// `path` read as text ([`crate::collect::read_table`]) with the positions of the named columns.
+fn read_columns<const N: usize>(path: &Path, names: [&str; N]) -> Result<(Table, [usize; N])> {
+    let table = read_table(path)?;
+    let mut at = [0; N];
+    for (slot, name) in at.iter_mut().zip(names) {
+        *slot = table
+            .header
+            .iter()
+            .position(|h| h == name)
+            .ok_or_else(|| Error::InputFile {
+                file: path.to_path_buf(),
+                message: format!("no column `{name}`"),
+            })?;
+    }
+    Ok((table, at))
 }
 
 fn read_profile(path: &Path) -> Result<Vec<Section>> {
-    let (mut reader, headers) = csv_reader(path)?;
-    let [d, planes, area, sv] = ["distance_um", "planes", "area_fraction", "surface_density"]
-        .map(|c| column(path, &headers, c));
-    let (d, planes, area, sv) = (d?, planes?, area?, sv?);
-    let mut rows = Vec::new();
-    for record in reader.records() {
-        let record = record.map_err(|e| Error::InputFile {
-            file: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
-        let get = |c: usize| record.get(c).and_then(|t| t.parse::<f64>().ok());
-        rows.push(Section {
-            d: get(d).unwrap_or(f64::NAN),
-            planes: get(planes).unwrap_or(0.0),
-            area: get(area),
-            sv: get(sv),
-        });
-    }
-    Ok(rows)
+    let (table, [d, planes, area, sv]) = read_columns(
+        path,
+        ["distance_um", "planes", "area_fraction", "surface_density"],
+    )?;
+    Ok(table
+        .rows
+        .iter()
+        .map(|row| {
+            let get = |c: usize| row[c].parse::<f64>().ok();
+            Section {
+                d: get(d).unwrap_or(f64::NAN),
+                planes: get(planes).unwrap_or(0.0),
+                area: get(area),
+                sv: get(sv),
+            }
+        })
+        .collect())
 }
 
 fn read_itz(path: &Path) -> Result<Vec<(String, Option<f64>)>> {
-    let (mut reader, headers) = csv_reader(path)?;
-    let (q, t) = (
-        column(path, &headers, "quantity")?,
-        column(path, &headers, "thickness_um")?,
-    );
-    Ok(reader
-        .records()
-        .flatten()
-        .map(|r| {
-            let thickness = r.get(t).and_then(|x| x.parse().ok());
-            (r.get(q).unwrap_or_default().to_string(), thickness)
-        })
+    let (table, [q, t]) = read_columns(path, ["quantity", "thickness_um"])?;
+    Ok(table
+        .rows
+        .iter()
+        .map(|row| (row[q].clone(), row[t].parse().ok()))
         .collect())
 }
 
