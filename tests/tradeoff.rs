@@ -128,10 +128,11 @@ fn compaction_standard_keeps_its_promise() {
     within(&rows, "draft", "max_overlap", 0.02);
     within(&rows, "fine", "max_overlap", 0.005);
     within(&rows, "reference", "max_overlap", 0.002);
-    // Contacts per sphere converge as the relaxation tightens (0.245, 0.095, 0.040 measured).
-    within(&rows, "standard", "coordination_error", 0.2);
+    // Contacts per sphere converge as the relaxation tightens (0.060, 0.010, 0.010 measured: 0.010 is
+    // two contacts among 400 spheres, so fine may tie with standard).
+    within(&rows, "standard", "coordination_error", 0.05);
     let c = |q: &str| get(&rows[q], "coordination_error");
-    assert!(c("fine") < c("standard") && c("standard") < c("draft"));
+    assert!(c("fine") <= c("standard") && c("standard") < c("draft"));
     // No [sections] or [hydration]: those columns stay empty.
     assert_eq!(rows["standard"]["vv_profile_error"], "");
     assert_eq!(rows["standard"]["alpha_max_error"], "");

@@ -8,7 +8,9 @@
 //! The overlap-corrected volume fraction subtracts the exact lens volume of every overlapping pair,
 //! V = π (r_i + r_j − D)² (D² + 2D(r_i + r_j) − 3(r_i − r_j)²) / (12 D), and the cap of every sphere beyond
 //! a wall, V = π h² (3r − h)/3 for penetration depth h (triple overlaps, second order in δ, are neglected).
-//! Pairs are found with the cell grid of [`crate::geometry::grid`], so the cost is linear in N.
+//! Pairs are found with the cell grid of [`crate::geometry::grid`], so the cost is linear in N, or, in the
+//! step checks of a dynamic run, taken from rapier's broad phase ([`diagnose_pairs`]); the distances are
+//! computed from the positions in both cases.
 
 use serde::Serialize;
 
@@ -41,6 +43,20 @@ pub struct Diagnostics {
 
 /// Computes the diagnostics of a packing; `tolerance_rel` is the contact gap relative to the smaller radius.
 pub fn diagnose(packing: &Packing, tolerance_rel: f64) -> Diagnostics {
+    diagnose_pairs(packing, tolerance_rel, |visit| {
+        near_pairs(packing, tolerance_rel, visit)
+    })
+}
+
+/// [`diagnose`] over the candidate pairs that `pairs` passes to its visitor (i, j, centre distance),
+/// each unordered pair at most once: they must include every overlapping pair and every pair within the
+/// contact tolerance that is to be counted. A dynamic run's step checks take them from rapier's broad
+/// phase ([`crate::methods`]); the distances are the positions' either way.
+pub fn diagnose_pairs(
+    packing: &Packing,
+    tolerance_rel: f64,
+    pairs: impl FnOnce(&mut dyn FnMut(usize, usize, f64)),
+) -> Diagnostics {
     let spheres = &packing.spheres;
     let n = spheres.len();
     let mut d = Diagnostics {
@@ -52,7 +68,7 @@ pub fn diagnose(packing: &Packing, tolerance_rel: f64) -> Diagnostics {
     }
     let mut lens_volume = 0.0;
     let mut overlap_sum = 0.0;
-    near_pairs(packing, tolerance_rel, |i, j, dist| {
+    pairs(&mut |i, j, dist| {
         let (a, b) = (&spheres[i], &spheres[j]);
         let small = a.radius.min(b.radius);
         let delta = a.radius + b.radius - dist;

@@ -8,8 +8,10 @@
 //! uniform directions, speed [`INITIAL_SPEED_PER_STEP`]·r_min per default step, angular speed v0/r when
 //! rotations are integrated). Six thick kinematic cuboid walls (thickness 2 r_max) move inward each step by
 //! `shrink_rate`·r_min, or by the adaptive schedule a(φ) = f · (0.04 + 0.21 · clamp((φ_t − φ)/0.15, 0, 1))
-//! r_min, where the feedback factor f ∈ {0} ∪ [1/64, 1] halves whenever the measured overlap exceeds
-//! 10·`max_overlap` (at least 0.05) and doubles again once it falls below half of that. When the walls
+//! r_min per default step of 1/60 s (so a·r_min·dt·60 per step: its wall speed does not depend on `dt`,
+//! and a coarser dt takes fewer, longer steps), where the feedback factor f ∈ {0} ∪ [1/64, 1] halves
+//! whenever the measured overlap exceeds 10·`max_overlap` (at least 0.05) and doubles again once it falls
+//! below half of that. When the walls
 //! reach L they stop and the packing relaxes until the kinetic energy and the overlaps meet the tolerances;
 //! then it is exported with its lower corner at the origin. Masses are equal by default: with
 //! position-driven walls that keeps dense polydisperse packings overlap-free (measured:
@@ -28,13 +30,17 @@
 //! 2010; Farrell, Martini & Menon, Soft Matter 6, 2925, 2010): a target above the jamming density of the
 //! compaction friction is refused with the φ it jammed at.
 //!
-//! **Affine remap** (`affine`, default true). Each step the sphere centres are scaled about the box centre
-//! by h_{n+1}/h_n, the ratio of the new to the old half-edge, as DEM codes deform a periodic or walled box
-//! (e.g. the Lubachevsky–Stillinger protocol): the compression then reaches the whole packing at once.
-//! Without friction the centres are moved (the solver then removes the overlaps the move made); with
-//! friction the remap is a velocity field the solver sees: each sphere gets v = x·(h_{n+1}/h_n − 1)/dt on
-//! top of its own velocity for the step and loses it after (see [`super::sim`]), so the contacts resist
-//! the approach the compression imposes and friction acts on it, instead of a move the solver never saw.
+//! **Affine remap** (`affine`, default true). Each step the box deforms by h_{n+1}/h_n, the ratio of the new
+//! to the old half-edge, and the spheres follow it about the box centre, as DEM codes deform a periodic or
+//! walled box (e.g. the Lubachevsky–Stillinger protocol): the compression then reaches the whole packing
+//! at once. With `remap = "velocity"` (default) the remap is a velocity field the solver sees: each sphere
+//! gets v = x·(h_{n+1}/h_n − 1)/dt on top of its own velocity for the step and loses it after (see
+//! [`super::sim`]), so the contacts resist the approach the compression imposes (the transient overlap
+//! stays near 0.01–0.03 r instead of the 0.05–0.1 r of moved centres, and the walls can keep the
+//! schedule's full speed: 292 instead of 2,564 compression steps for 10,000 PCA spheres to w/c 0.3),
+//! and friction and restitution act on it. `remap = "positions"` is the protocol before 2026-12-15: the
+//! centres are scaled before each frictionless step and the solver removes the overlaps that made (with
+//! friction in the compression, where moved centres and friction would fight, it is the velocity field).
 //! Without the remap only the walls push, the compression travels in from them, and at moderate densities
 //! (φ ≲ 0.5, w/c ≳ 0.4) the walls sweep the spheres into dense layers against themselves that the
 //! relaxation does not undo — measured on PCA at w/c 0.6 (10,000 spheres): V_V/bulk V_V of 1.9 over
@@ -52,7 +58,9 @@
 //! past 0.5 of the smaller radius is an error that names the key.
 //!
 //! **Jamming on demand** (`mix.volume_fraction = "jammed"`). The walls aim at φ = [`JAMMED_AIM`] with the
-//! adaptive schedule slowing at 2·`max_overlap`. The packing is jammed when the schedule has held the walls
+//! adaptive schedule slowing at 2·`max_overlap`, checked every step, and no faster than the quasi-static
+//! strain [`FRICTIONAL_STRAIN_PER_STEP`] per step (the velocity remap's contacts absorb the compression
+//! until the packing jams, so the walls must stop within a step or two of it). The packing is jammed when the schedule has held the walls
 //! for [`JAM_HOLD_STEPS`] steps with the overlap above that limit; the walls are then withdrawn (the box
 //! grows by a quarter of the mean overlap as a strain, at least [`WITHDRAW_STEP`], whenever the overlap has
 //! not fallen by 1 % in [`WITHDRAW_AFTER`] steps) until the overlaps are within `max_overlap` and the
@@ -122,6 +130,18 @@ impl Default for ShrinkRate {
     }
 }
 
+/// `pack.remap`: how the affine remap of `affine = true` moves the spheres.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Remap {
+    /// A velocity field the solver sees during each step (see the module documentation).
+    #[default]
+    Velocity,
+    /// The centres are moved before each frictionless step, and the solver removes the overlaps that
+    /// made; with friction in the compression the remap is the velocity field.
+    Positions,
+}
+
 /// Named shrink schedules.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
@@ -144,6 +164,10 @@ pub struct CompactionParams {
     /// alone (false).
     #[serde(default = "default_affine")]
     pub affine: bool,
+    /// How the affine remap acts: "velocity" (default: a velocity field the solver sees) or "positions"
+    /// (the centres are moved when the compression is frictionless: the protocol before 2026-12-15).
+    #[serde(default)]
+    pub remap: Remap,
     /// Coulomb friction during the compression only (default: `friction`, which then acts throughout).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub compaction_friction: Option<f64>,
@@ -202,6 +226,7 @@ impl Method for Compaction {
             "initial_volume_fraction",
             "shrink_rate",
             "affine",
+            "remap",
             "compaction_friction",
             "agitation",
         ]);
@@ -217,9 +242,12 @@ impl Method for Compaction {
                     [V::F(1.0 / 30.0), V::F(1.0 / 120.0), V::F(1.0 / 240.0)],
                 ),
                 solver,
-                knob("shrink_rate", [V::S("adaptive"), V::F(0.05), V::F(0.025)]),
                 overlap,
                 relax,
+                knob(
+                    "initial_volume_fraction",
+                    [V::F(0.3), V::F(0.1), V::F(0.1)],
+                ),
             ],
             defaults: to_table(&CompactionParams::defaults()),
         }
@@ -278,6 +306,7 @@ impl Method for Compaction {
         }
         if let Ok(phi) = l.target_fraction()
             && phi0 >= phi
+            && !preset_start(l)
         {
             return Err(l.value_error(
                 "pack.initial_volume_fraction",
@@ -288,7 +317,13 @@ impl Method for Compaction {
     }
 
     fn pack(&self, table: &toml::Table, l: &LoadedScene, out: &Path) -> Result<Packed> {
-        let p = CompactionParams::read(table, l)?;
+        let mut p = CompactionParams::read(table, l)?;
+        if preset_start(l)
+            && let Ok(phi) = l.target_fraction()
+        {
+            // A preset's dense start is at most half the target.
+            p.initial_volume_fraction = p.initial_volume_fraction.min(0.5 * phi);
+        }
         let (diameters, edge) = if l.jammed() {
             (l.psd()?.sample(l.mix()?.particles), None)
         } else {
@@ -333,6 +368,15 @@ impl Method for Compaction {
             results,
         })
     }
+}
+
+/// Whether a quality preset (not the scene) chose `initial_volume_fraction`: its start is then at most
+/// half the target φ (`draft` starts at 0.3, which a dilute target would not allow).
+fn preset_start(l: &LoadedScene) -> bool {
+    l.quality
+        .filled
+        .iter()
+        .any(|k| k == "pack.initial_volume_fraction")
 }
 
 /// What a compaction to `volume_fraction = "jammed"` reports.
@@ -400,8 +444,9 @@ pub fn adaptive_rate(phi: f64, target: f64) -> f64 {
 pub const JAMMED_AIM: f64 = 0.80;
 /// Least relative growth of the half-edge each time the walls of a jammed packing are withdrawn.
 pub const WITHDRAW_STEP: f64 = 5e-4;
-/// Largest strain of the box per step while friction acts in the compression: a quasi-static compression,
-/// since a frictional packing cannot relax the overlaps a fast compression leaves.
+/// Largest strain of the box per step while friction acts in the compression, and in a compaction to
+/// "jammed": a quasi-static compression, since a frictional packing cannot relax the overlaps a fast
+/// compression leaves, and a jam must be met within a step or two.
 pub const FRICTIONAL_STRAIN_PER_STEP: f64 = 1e-3;
 /// Steps without a 1 % fall of the overlap before the walls of a jammed packing are withdrawn again.
 pub const WITHDRAW_AFTER: u64 = 50;
@@ -521,6 +566,9 @@ pub fn compact_around(
     } else {
         (10.0 * settings.dynamics.max_overlap).max(0.05)
     };
+    // The overlap is checked every CHECK_EVERY steps; to find the jam, every step (the walls must stop
+    // within a step or two of it, since the velocity remap's contacts hide the approach until then).
+    let check_every = if to_jam { 1 } else { CHECK_EVERY };
     let nominal = ((h0 - h_target) / (0.02 * r_min)).ceil() as u64;
     let max_compress_steps = 20 * nominal + 10_000;
     let progress = Progress::new("compaction", nominal + 500);
@@ -543,23 +591,39 @@ pub fn compact_around(
     let final_diag = loop {
         step += 1;
         let mut strain = 0.0;
+        let schedule_started = std::time::Instant::now();
         if hold_start.is_none() {
             let phi = solid / ((2.0 * h).powi(3) - v_grain);
-            let mut rate = match settings.shrink_rate {
-                ShrinkRate::Fixed(r) => r,
-                ShrinkRate::Schedule(ShrinkSchedule::Adaptive) => f * adaptive_rate(phi, target),
+            // The travel per step and the step it is per: a fixed rate per step of the scene's dt, the
+            // adaptive schedule per default step (1/60 s), so that its wall speed does not depend on dt; a
+            // halved dt halves the travel, keeping the wall speed.
+            let (mut rate, per) = match settings.shrink_rate {
+                ShrinkRate::Fixed(r) => (r, sim.dt / dt),
+                ShrinkRate::Schedule(ShrinkSchedule::Adaptive) => {
+                    (adaptive_rate(phi, target), sim.dt / DEFAULT_DT)
+                }
             };
-            if friction_now > 0.0 {
+            if friction_now > 0.0 || to_jam {
                 rate = rate.min(FRICTIONAL_STRAIN_PER_STEP * h / r_min);
             }
-            // Per step at the scene's dt: a halved dt halves the travel, keeping the wall speed.
-            let h_next = (h - rate * r_min * sim.dt / dt).max(h_target);
+            if settings.shrink_rate == ShrinkRate::default() {
+                // The feedback slows the quasi-static frictional rate too.
+                rate *= f;
+            }
+            // The walls' speed enters the time-step rule, so that their travel per step follows it.
+            sim.wall_speed = rate * r_min * per / sim.dt;
+            sim.time_step_rule(step, dt)?;
+            let per = match settings.shrink_rate {
+                ShrinkRate::Fixed(_) => sim.dt / dt,
+                ShrinkRate::Schedule(ShrinkSchedule::Adaptive) => sim.dt / DEFAULT_DT,
+            };
+            let h_next = (h - rate * r_min * per).max(h_target);
             if settings.affine {
-                if friction_now > 0.0 {
-                    // With friction the remap is a velocity field the solver sees (see the module doc).
-                    strain = h_next / h - 1.0;
-                } else {
+                if settings.remap == Remap::Positions && friction_now == 0.0 {
                     sim.scale_centres(h_next / h);
+                } else {
+                    // The remap as a velocity field the solver sees (see the module doc).
+                    strain = h_next / h - 1.0;
                 }
             }
             if settings.agitation > 0.0 {
@@ -568,22 +632,30 @@ pub fn compact_around(
             }
             h = h_next;
             sim.move_walls(h);
+            if h <= h_target {
+                sim.wall_speed = 0.0;
+            }
         }
+        sim.profile.schedule += schedule_started.elapsed().as_secs_f64();
         let state = sim.step(step, [-h; 3], [h; 3], dt, strain)?;
         progress.set(step);
         let reached = hold_start.is_none() && h <= h_target;
-        if !step.is_multiple_of(CHECK_EVERY) && !reached {
+        if !step.is_multiple_of(check_every) && !reached {
             continue;
         }
+        let checks_started = std::time::Instant::now();
         let packing = sim.packing([-h; 3], [h; 3], offset);
-        let diag = diagnose(&packing, CONTACT_TOLERANCE_REL);
-        rows.push(StepRow {
-            step,
-            box_edge_um: 2.0 * h,
-            diagnostics: diag,
-            kinetic_energy: state.kinetic_energy,
-            wall_force: sim.wall_force(),
-        });
+        let diag = sim.diagnose(&packing, CONTACT_TOLERANCE_REL);
+        if step.is_multiple_of(CHECK_EVERY) || reached {
+            rows.push(StepRow {
+                step,
+                box_edge_um: 2.0 * h,
+                diagnostics: diag,
+                kinetic_energy: state.kinetic_energy,
+                wall_force: sim.wall_force(),
+            });
+        }
+        sim.profile.checks += checks_started.elapsed().as_secs_f64();
         let into_grain = grain.map_or(0.0, |g| {
             let g = Grain {
                 centre: [h_target; 3],
@@ -636,7 +708,7 @@ pub fn compact_around(
                             };
                         }
                         if f == 0.0 {
-                            held += CHECK_EVERY;
+                            held += check_every;
                             if held >= JAM_HOLD_STEPS && to_jam {
                                 // Jammed, as asked: hold, withdrawing the walls until it relaxes.
                                 jam = Some(diag.volume_fraction);
@@ -708,7 +780,15 @@ pub fn compact_around(
                     && ke <= settings.dynamics.relax_kinetic_energy
                     && worst <= settings.dynamics.max_overlap
                 {
-                    break diag;
+                    // The step checks see rapier's tracked pairs; the export is checked over all pairs.
+                    let exact = diagnose(&packing, CONTACT_TOLERANCE_REL);
+                    let worst = exact
+                        .max_overlap_rel
+                        .max(exact.max_wall_penetration_rel)
+                        .max(into_grain);
+                    if worst <= settings.dynamics.max_overlap {
+                        break exact;
+                    }
                 }
                 if worst < 0.99 * best.0 {
                     best = (worst, step);
@@ -785,16 +865,19 @@ pub fn compact_around(
         "wall_time_compression_s": compress_time,
         "wall_time_s": wall,
         "ms_per_step": 1e3 * wall / step as f64,
+        "step_profile": sim.profile.to_json(),
         "final": final_diag,
     });
     if sim.attraction.is_some() {
         // The speed that agitates a sphere: the agitation at the top wall speed, else the initial speed.
-        let top_rate = match settings.shrink_rate {
-            ShrinkRate::Fixed(r) => r,
-            ShrinkRate::Schedule(ShrinkSchedule::Adaptive) => adaptive_rate(0.0, 1.0),
+        let wall_speed = match settings.shrink_rate {
+            ShrinkRate::Fixed(r) => r * r_min / dt,
+            ShrinkRate::Schedule(ShrinkSchedule::Adaptive) => {
+                adaptive_rate(0.0, 1.0) * r_min / DEFAULT_DT
+            }
         };
         let v_ref = if settings.agitation > 0.0 {
-            settings.agitation * top_rate * r_min / dt
+            settings.agitation * wall_speed
         } else {
             v0
         };

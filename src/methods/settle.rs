@@ -214,11 +214,12 @@ pub fn settle(
         if !step.is_multiple_of(CHECK_EVERY) {
             continue;
         }
+        let checks_started = std::time::Instant::now();
         let mut packing = sim.packing([0.0; 3], b, [0.0; 3]);
         let top = bed_height(&packing);
         // φ over the bed, the box the packing is exported with, not over the whole container.
         packing.box_max[2] = top;
-        let diag = diagnose(&packing, CONTACT_TOLERANCE_REL);
+        let diag = sim.diagnose(&packing, CONTACT_TOLERANCE_REL);
         rows.push(StepRow {
             step,
             box_edge_um: top,
@@ -226,14 +227,23 @@ pub fn settle(
             kinetic_energy: state.kinetic_energy,
             wall_force: sim.wall_force(),
         });
+        sim.profile.checks += checks_started.elapsed().as_secs_f64();
         let worst = diag.max_overlap_rel.max(diag.max_wall_penetration_rel);
         sim.check_attraction(step, worst)?;
         let ke = sim.kinetic_rel(state.kinetic_energy);
         let still = ke <= settings.relax_kinetic_energy;
+        // Within tolerance: the step checks see rapier's tracked pairs, the export is checked over all.
+        let done = |worst: f64| {
+            if worst > settings.max_overlap {
+                return None;
+            }
+            let e = diagnose(&packing, CONTACT_TOLERANCE_REL);
+            (e.max_overlap_rel.max(e.max_wall_penetration_rel) <= settings.max_overlap).then_some(e)
+        };
         match rest {
             None if time >= fall_time && still => {
-                if worst <= settings.max_overlap {
-                    break diag;
+                if let Some(e) = done(worst) {
+                    break e;
                 }
                 // The load of the bed keeps contacts pressed (soft contacts carry it by overlapping):
                 // relax the overlaps of the settled structure with gravity off, every sphere set at rest
@@ -242,7 +252,7 @@ pub fn settle(
                 sim.world.gravity = Vector::ZERO;
             }
             None => {}
-            Some(_) if worst <= settings.max_overlap => break diag,
+            Some(_) if let Some(e) = done(worst) => break e,
             Some(s0) if step - s0 > MAX_HOLD_STEPS => {
                 return Err(fail(
                     "settle",
@@ -298,6 +308,7 @@ pub fn settle(
         "switched_off": switched_off(settings, lock),
         "wall_time_s": wall,
         "ms_per_step": 1e3 * wall / step as f64,
+        "step_profile": sim.profile.to_json(),
         "final": final_diag,
     });
     if sim.attraction.is_some() {

@@ -41,7 +41,7 @@ use serde_json::Value;
 use super::attraction::{Attraction, Law};
 use crate::base::error::{Error, Result};
 use crate::base::io::write_atomic;
-use crate::geometry::contacts::Diagnostics;
+use crate::geometry::contacts::{Diagnostics, diagnose_pairs};
 use crate::geometry::packing::{Packing, Sphere};
 use crate::scene::LoadedScene;
 use crate::scene::quality::{Knob, V, knob};
@@ -304,6 +304,109 @@ pub(super) struct Sim {
     pub(super) attraction: Option<(Law, Attraction, f64)>,
     /// Pairs within the attraction's cut-off at the last step.
     pub(super) attracting_pairs: usize,
+    /// Where the steps' wall time went.
+    pub(super) profile: StepProfile,
+    /// The speed of the fastest moving wall, µm/s, which the time-step rule treats like a sphere's.
+    pub(super) wall_speed: f64,
+    /// The spheres' order in the world: body i is sphere `order[i]` of the input (Z-order, [`z_order`]).
+    pub(super) order: Vec<usize>,
+}
+
+/// The indices of `spheres` in Z-order (Morton order) of their centres, 21 bits per axis over the centres'
+/// bounding box, ties by index. Bodies inserted in this order lie near their neighbours in rapier's
+/// storage: measured on 10,000 PCA spheres, 47 instead of 54.5 ms a step against insertion by size, and a
+/// weaker growth of the step cost with N (docs/rapier-notes.md, "Where the time goes").
+pub(super) fn z_order(spheres: &[Sphere]) -> Vec<usize> {
+    let lo: [f64; 3] = std::array::from_fn(|k| {
+        spheres.iter().map(|s| s.center[k]).fold(f64::INFINITY, f64::min)
+    });
+    let hi: [f64; 3] = std::array::from_fn(|k| {
+        spheres
+            .iter()
+            .map(|s| s.center[k])
+            .fold(f64::NEG_INFINITY, f64::max)
+    });
+    let spread = |x: u64| {
+        // The 21 low bits of x, two zero bits between each.
+        let mut x = x & 0x1f_ffff;
+        x = (x | x << 32) & 0x1f00000000ffff;
+        x = (x | x << 16) & 0x1f0000ff0000ff;
+        x = (x | x << 8) & 0x100f00f00f00f00f;
+        x = (x | x << 4) & 0x10c30c30c30c30c3;
+        (x | x << 2) & 0x1249249249249249
+    };
+    let code = |s: &Sphere| {
+        (0..3).fold(0u64, |c, k| {
+            let span = (hi[k] - lo[k]).max(f64::MIN_POSITIVE);
+            let q = ((s.center[k] - lo[k]) / span * 2_097_151.0).clamp(0.0, 2_097_151.0) as u64;
+            c | spread(q) << k
+        })
+    };
+    let mut order: Vec<usize> = (0..spheres.len()).collect();
+    order.sort_by_key(|&i| (code(&spheres[i]), i));
+    order
+}
+
+/// Where the wall time of a dynamic run's steps went, s summed over the steps. The method adds its own
+/// parts (`schedule`, `checks`); [`Sim::step`] the rest. rapier's own stages are timed only in a build
+/// with the `profile` feature (`cargo build --release --features profile`, which switches on rapier's
+/// `profiler`); otherwise they read 0 and [`StepProfile::to_json`] leaves them out.
+#[derive(Debug, Clone, Default)]
+pub(super) struct StepProfile {
+    /// Steps timed.
+    pub(super) steps: u64,
+    /// The method's work before a step: the wall schedule, a position remap, agitation.
+    pub(super) schedule: f64,
+    /// The step's bookkeeping around rapier: the time-step rule, the affine velocity field, the attraction
+    /// forces, then the finiteness and inside-the-box checks.
+    pub(super) around_rapier: f64,
+    /// rapier's `PhysicsWorld::step`.
+    pub(super) rapier: f64,
+    /// rapier's stages (with the `profile` feature): broad phase, narrow phase, islands (construction and
+    /// constraint collection), solver, body updates, user changes.
+    pub(super) broad_phase: f64,
+    pub(super) narrow_phase: f64,
+    pub(super) islands: f64,
+    pub(super) solver: f64,
+    pub(super) update: f64,
+    pub(super) user_changes: f64,
+    /// The method's overlap check every [`CHECK_EVERY`] steps (copy of the state, contact diagnosis, the
+    /// row of the step table).
+    pub(super) checks: f64,
+}
+
+impl StepProfile {
+    /// Milliseconds per step of each part (and `steps`); rapier's stages only when they were timed.
+    pub(super) fn to_json(&self) -> Value {
+        let per = |t: f64| 1e3 * t / self.steps.max(1) as f64;
+        let mut m = serde_json::json!({
+            "steps": self.steps,
+            "schedule_ms": per(self.schedule),
+            "around_rapier_ms": per(self.around_rapier),
+            "rapier_ms": per(self.rapier),
+            "checks_ms": per(self.checks),
+            "total_ms": per(self.schedule + self.around_rapier + self.rapier + self.checks),
+        });
+        if cfg!(feature = "profile") {
+            m["rapier_stages_ms"] = serde_json::json!({
+                "broad_phase": per(self.broad_phase),
+                "narrow_phase": per(self.narrow_phase),
+                "islands": per(self.islands),
+                "solver": per(self.solver),
+                "update": per(self.update),
+                "user_changes": per(self.user_changes),
+            });
+        }
+        m
+    }
+}
+
+/// Runs `f`, adding its wall time (s) to `acc`.
+pub(super) fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
+    let t = std::time::Instant::now();
+    let r = f();
+    *acc += t.elapsed().as_secs_f64();
+    r
 }
 
 /// What one step left behind.
@@ -353,9 +456,17 @@ impl Sim {
             frictionless_walls: false,
             attraction: None,
             attracting_pairs: 0,
+            profile: StepProfile::default(),
+            wall_speed: 0.0,
+            order: Vec::new(),
         };
+        if cfg!(feature = "profile") {
+            sim.world.physics_pipeline.counters.enable();
+        }
         sim.set_dt(dt);
-        for s in spheres {
+        sim.order = z_order(spheres);
+        for &index in &sim.order {
+            let s = &spheres[index];
             let c = s.center;
             let mut b = RigidBodyBuilder::dynamic()
                 .translation(Vector::new(c[0] as f32, c[1] as f32, c[2] as f32))
@@ -367,7 +478,9 @@ impl Sim {
                 b = b.lock_rotations();
             }
             let h = sim.world.bodies.insert(b);
+            // user_data: the sphere's input index + 1 (walls and a grain keep 0), for [`Sim::diagnose`].
             let collider = ColliderBuilder::ball(s.radius as f32)
+                .user_data(index as u128 + 1)
                 .friction(0.0)
                 .restitution(settings.restitution as f32);
             let collider = match settings.mass_model.expect("resolved by the method") {
@@ -606,27 +719,16 @@ impl Sim {
         }
     }
 
-    /// The time-step rule, then one step, then the checks (finite state, every centre inside [lo, hi]).
-    /// dt is halved while max|v|·dt > r_min/2 and doubled back (never above `dt_max`, the scene's dt)
-    /// while max|v|·dt < r_min/5.
-    ///
-    /// `strain` ≠ 0 imposes the affine velocity field of a box deforming by the factor 1 + strain about its
-    /// centre (the origin) during this step: every sphere gets v_aff = x·strain/dt on top of its own
-    /// (peculiar) velocity for the step and loses it again after, so the solver sees the relative motion
-    /// the compression imposes on neighbours, and friction and restitution act on it.
-    pub(super) fn step(
-        &mut self,
-        step: u64,
-        lo: [f64; 3],
-        hi: [f64; 3],
-        dt_max: f64,
-        strain: f64,
-    ) -> Result<StepState> {
+    /// The time-step rule of [`Sim::step`] (the module documentation): dt halved while the fastest
+    /// sphere, or the walls at [`Sim::wall_speed`], would move more than r_min/2 in a step, doubled back
+    /// towards `dt_max` while they move less than r_min/5. A method that moves its walls by a travel per
+    /// step of dt calls it first, with the walls' speed set, so that the walls' travel follows the rule.
+    pub(super) fn time_step_rule(&mut self, step: u64, dt_max: f64) -> Result<()> {
         let vmax = self
             .balls
             .iter()
             .map(|&h| self.world.bodies[h].linvel().length() as f64)
-            .fold(0.0, f64::max);
+            .fold(self.wall_speed, f64::max);
         while vmax * self.dt > 0.5 * self.r_min {
             if self.dt_halvings == MAX_DT_HALVINGS {
                 return Err(fail(
@@ -647,6 +749,29 @@ impl Sim {
             self.set_dt((2.0 * self.dt).min(dt_max));
         }
         self.dt_min = self.dt_min.min(self.dt);
+        Ok(())
+    }
+
+    /// The time-step rule, then one step, then the checks (finite state, every centre inside [lo, hi]).
+    /// dt is halved while max|v|·dt > r_min/2 and doubled back (never above `dt_max`, the scene's dt)
+    /// while max|v|·dt < r_min/5.
+    ///
+    /// `strain` ≠ 0 imposes the affine velocity field of a box deforming by the factor 1 + strain about its
+    /// centre (the origin) during this step: every sphere gets v_aff = x·strain/dt on top of its own
+    /// (peculiar) velocity for the step and loses it again after, so the solver sees the relative motion
+    /// the compression imposes on neighbours, and friction and restitution act on it. The linear damping
+    /// acts on the peculiar velocity only (the spheres' motion relative to the deforming box), as the
+    /// background damping of a sheared DEM box acts relative to its streaming velocity.
+    pub(super) fn step(
+        &mut self,
+        step: u64,
+        lo: [f64; 3],
+        hi: [f64; 3],
+        dt_max: f64,
+        strain: f64,
+    ) -> Result<StepState> {
+        let started = std::time::Instant::now();
+        self.time_step_rule(step, dt_max)?;
         let affine: Vec<Vector> = if strain == 0.0 {
             Vec::new()
         } else {
@@ -662,10 +787,31 @@ impl Sim {
                 .collect()
         };
         self.apply_attraction(lo, hi);
-        self.world.step();
+        let before = started.elapsed().as_secs_f64();
+        timed(&mut self.profile.rapier, || self.world.step());
+        let after = std::time::Instant::now();
+        if cfg!(feature = "profile") {
+            let c = &self.world.physics_pipeline.counters;
+            let p = &mut self.profile;
+            p.broad_phase +=
+                1e-3 * (c.cd.broad_phase_time.time_ms() + c.cd.final_broad_phase_time.time_ms());
+            p.narrow_phase += 1e-3 * c.cd.narrow_phase_time.time_ms();
+            p.islands += 1e-3
+                * (c.stages.island_construction_time.time_ms()
+                    + c.stages.island_constraints_collection_time.time_ms());
+            p.solver += 1e-3 * c.stages.solver_time.time_ms();
+            p.update += 1e-3 * c.stages.update_time.time_ms();
+            p.user_changes += 1e-3 * c.stages.user_changes.time_ms();
+        }
+        // rapier damps the whole velocity at the end of the step, v ← v/(1 + c·dt): removing the damped
+        // field k·v_aff leaves the damping on the peculiar velocity alone. (Removing v_aff itself would
+        // leave −(1 − k)·v_aff each step, a drift that grows until it cancels the field: the spheres would
+        // stop following the box and the walls would sweep them.)
+        let dt = self.world.integration_parameters.dt;
         for (&h, va) in self.balls.iter().zip(&affine) {
             let b = &mut self.world.bodies[h];
-            b.set_linvel(b.linvel() - *va, false);
+            let k = 1.0 / (1.0 + dt * b.linear_damping());
+            b.set_linvel(b.linvel() - *va * k, false);
         }
         let (mut e, mut m) = (0.0, 0.0);
         for (i, &h) in self.balls.iter().enumerate() {
@@ -701,6 +847,8 @@ impl Sim {
             e += 0.5 * self.masses[i] * v.length_squared() as f64;
             m += self.masses[i];
         }
+        self.profile.steps += 1;
+        self.profile.around_rapier += before + after.elapsed().as_secs_f64();
         Ok(StepState {
             kinetic_energy: if m > 0.0 { e / m } else { 0.0 },
         })
@@ -769,21 +917,47 @@ impl Sim {
         total / self.dt / self.walls.len().max(1) as f64
     }
 
-    /// The spheres as a packing in the box [lo, hi] shifted by `offset`.
-    pub(super) fn packing(&self, lo: [f64; 3], hi: [f64; 3], offset: [f64; 3]) -> Packing {
-        let spheres = self
-            .balls
-            .iter()
-            .enumerate()
-            .map(|(i, &h)| {
-                let x = self.world.bodies[h].translation();
-                Sphere {
-                    id: self.ids[i],
-                    center: [0, 1, 2].map(|k| x[k] as f64 + offset[k]),
-                    radius: self.radii[i],
+    /// The diagnostics of `packing`, this simulation's spheres in order ([`Sim::packing`]), with the pairs
+    /// rapier tracks as the candidates: every pair whose bounding boxes, inflated by the prediction
+    /// distance, overlapped at the last step, which holds every pair that overlaps or touches within
+    /// 0.3 r_min (a pair closing faster than that in one step is found a step later). Linear in the
+    /// tracked pairs, without the cell grid of [`diagnose`]; the distances are the positions'. An export
+    /// is checked with [`diagnose`] over all pairs.
+    pub(super) fn diagnose(&self, packing: &Packing, tolerance_rel: f64) -> Diagnostics {
+        diagnose_pairs(packing, tolerance_rel, |visit| {
+            let spheres = &packing.spheres;
+            for pair in self.world.narrow_phase.contact_pairs() {
+                let a = self.world.colliders[pair.collider1].user_data;
+                let b = self.world.colliders[pair.collider2].user_data;
+                if a == 0 || b == 0 {
+                    continue;
                 }
-            })
-            .collect();
+                let (i, j) = ((a - 1) as usize, (b - 1) as usize);
+                let (i, j) = (i.min(j), i.max(j));
+                let d = std::array::from_fn::<f64, 3, _>(|k| spheres[i].center[k] - spheres[j].center[k]);
+                visit(i, j, (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt());
+            }
+        })
+    }
+
+    /// The spheres as a packing in the box [lo, hi] shifted by `offset`, in the order they were given.
+    pub(super) fn packing(&self, lo: [f64; 3], hi: [f64; 3], offset: [f64; 3]) -> Packing {
+        let mut spheres = vec![
+            Sphere {
+                id: 0,
+                center: [0.0; 3],
+                radius: 0.0
+            };
+            self.balls.len()
+        ];
+        for (i, &h) in self.balls.iter().enumerate() {
+            let x = self.world.bodies[h].translation();
+            spheres[self.order[i]] = Sphere {
+                id: self.ids[i],
+                center: [0, 1, 2].map(|k| x[k] as f64 + offset[k]),
+                radius: self.radii[i],
+            };
+        }
         Packing {
             box_min: [0, 1, 2].map(|k| lo[k] + offset[k]),
             box_max: [0, 1, 2].map(|k| hi[k] + offset[k]),
