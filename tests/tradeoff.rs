@@ -128,7 +128,7 @@ fn compaction_standard_keeps_its_promise() {
     within(&rows, "draft", "max_overlap", 0.02);
     within(&rows, "fine", "max_overlap", 0.005);
     within(&rows, "reference", "max_overlap", 0.002);
-    // Contacts per sphere converge as the relaxation tightens (0.060, 0.010, 0.010 measured: 0.010 is
+    // Contacts per sphere converge as the relaxation tightens (0.160, 0.010, 0.010 measured: 0.010 is
     // two contacts among 400 spheres, so fine may tie with standard).
     within(&rows, "standard", "coordination_error", 0.05);
     let c = |q: &str| get(&rows[q], "coordination_error");

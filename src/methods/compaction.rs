@@ -36,11 +36,13 @@
 //! at once. With `remap = "velocity"` (default) the remap is a velocity field the solver sees: each sphere
 //! gets v = x·(h_{n+1}/h_n − 1)/dt on top of its own velocity for the step and loses it after (see
 //! [`super::sim`]), so the contacts resist the approach the compression imposes (the transient overlap
-//! stays near 0.01–0.03 r instead of the 0.05–0.1 r of moved centres, and the walls can keep the
-//! schedule's full speed: 292 instead of 2,564 compression steps for 10,000 PCA spheres to w/c 0.3),
-//! and friction and restitution act on it. `remap = "positions"` is the protocol before 2026-12-15: the
-//! centres are scaled before each frictionless step and the solver removes the overlaps that made (with
-//! friction in the compression, where moved centres and friction would fight, it is the velocity field).
+//! stays near 0.03–0.06 r instead of the 0.1–0.2 r of moved centres, and the walls can keep the
+//! schedule's full speed: 237 instead of 2,564 compression steps for 10,000 PCA spheres to w/c 0.3),
+//! and friction and restitution act on it. rapier damps the whole velocity at the end of the step; the
+//! damped field is removed, so the damping acts on the peculiar velocity alone. `remap = "positions"` is
+//! the protocol before 2026-12-15: the centres are scaled before each frictionless step and the solver
+//! removes the overlaps that made (with friction in the compression, where moved centres and friction
+//! would fight, it is the velocity field).
 //! Without the remap only the walls push, the compression travels in from them, and at moderate densities
 //! (φ ≲ 0.5, w/c ≳ 0.4) the walls sweep the spheres into dense layers against themselves that the
 //! relaxation does not undo — measured on PCA at w/c 0.6 (10,000 spheres): V_V/bulk V_V of 1.9 over

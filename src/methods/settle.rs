@@ -7,7 +7,8 @@
 //! √(2Z/|g|); if the load then still presses contacts beyond `max_overlap` (rapier's soft contacts carry
 //! weight by overlapping), gravity is switched off and the structure relaxes, every sphere set at rest
 //! after each step so that only rapier's overlap correction moves them, until the overlaps are within
-//! `max_overlap` (the steps are in the manifest). The exported box is the container up to the bed height
+//! `max_overlap` (the steps are in the manifest). The contact springs are [`SETTLE_CONTACT_STIFFENING`]
+//! times stiffer than rapier's, so that the weight of a bed rarely needs that relaxation. The exported box is the container up to the bed height
 //! H = max(z_i + r_i). The bulk volume fraction is that of the slab 2 d_max ≤ z ≤ H − 2 d_max, from the exact
 //! volume of each sphere between two planes, [`crate::geometry::interface::slab_volume`].
 //!
@@ -35,6 +36,13 @@ use crate::geometry::interface::slab_volume;
 use crate::geometry::packing::{Packing, Sphere};
 use crate::scene::quality::Presets;
 use crate::scene::{LoadedScene, MixUse};
+
+/// The contact springs of a settling bed, in multiples of rapier's natural frequency ([`Sim::stiffen_contacts`]):
+/// the weight of the bed is then carried with about a sixteenth of the overlap, so that a bed usually
+/// meets `max_overlap` at rest without the relaxation with gravity off (10,240 equal spheres of 10 µm,
+/// μ 0.5: 510 steps and 26 s instead of 1,550 steps, 1,090 of them relaxing, and 87 s; bulk φ 0.572
+/// against 0.568). Twice that was slower to come to rest (1,730 steps on 2,560 spheres).
+pub const SETTLE_CONTACT_STIFFENING: f64 = 4.0;
 
 /// Gravity by default, µm/s² (9.81 m/s² downwards along z).
 pub const DEFAULT_GRAVITY_UM_S2: [f64; 3] = [0.0, 0.0, -9.81e6];
@@ -182,6 +190,7 @@ pub fn settle(
         }
     });
     let mut sim = Sim::new("settle", &start.spheres, settings, dt, lock);
+    sim.stiffen_contacts(SETTLE_CONTACT_STIFFENING);
     sim.set_friction(settings.friction);
     sim.set_attraction(settings, density_g_cm3);
     let middle = [0.5 * b[0], 0.5 * b[1], 0.5 * b[2]];

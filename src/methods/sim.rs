@@ -16,10 +16,16 @@
 //! done when K·dt²/r_min² ≤ `relax_kinetic_energy`, i.e. the rms displacement per step is below
 //! √(2·tolerance) r_min (1.4e-3 r_min for the default 1e-6).
 //!
-//! **Time step.** Before each step the largest displacement max|v|·dt is compared with r_min/2: dt is halved
-//! while it is larger and doubled back towards the scene's dt while it is below r_min/5 (the halvings and
-//! the shortest dt go to the manifest), so no sphere can pass through another and CCD stays off. The wall
-//! travel per step scales with dt/`dt`, so the wall speed is kept.
+//! **Time step.** Before each step the largest displacement max|v|·dt, of the spheres and of the moving
+//! walls, is compared with r_min/2: dt is halved while it is larger and doubled back towards the scene's dt
+//! while it is below r_min/5 (the halvings and the shortest dt go to the manifest), so no sphere can pass
+//! through another and CCD stays off. The wall travel per step scales with dt, so the wall speed is kept.
+//!
+//! **Order and checks.** The bodies are inserted in Z-order of their centres ([`z_order`]), so that
+//! neighbours lie near each other in rapier's storage; packings come back in the order given. The overlap
+//! checks during a run take their candidate pairs from rapier's narrow phase ([`Sim::diagnose`]); an
+//! export is checked over all pairs ([`crate::geometry::contacts::diagnose`]). [`StepProfile`] times the
+//! parts of a step (`results.pack.dynamics.step_profile` in the manifest).
 //!
 //! **Attraction** (`[pack.attraction]`, [`super::attraction`]): when on, the pair forces of the spheres within
 //! the cut-off are set on the bodies before each step (f64 sums in a fixed order, then rapier integrates them in
@@ -308,14 +314,17 @@ pub(super) struct Sim {
     pub(super) profile: StepProfile,
     /// The speed of the fastest moving wall, µm/s, which the time-step rule treats like a sphere's.
     pub(super) wall_speed: f64,
+    /// The contact springs' natural frequency over rapier's default (1; [`Sim::stiffen_contacts`]).
+    pub(super) contact_stiffening: f64,
     /// The spheres' order in the world: body i is sphere `order[i]` of the input (Z-order, [`z_order`]).
     pub(super) order: Vec<usize>,
 }
 
 /// The indices of `spheres` in Z-order (Morton order) of their centres, 21 bits per axis over the centres'
 /// bounding box, ties by index. Bodies inserted in this order lie near their neighbours in rapier's
-/// storage: measured on 10,000 PCA spheres, 47 instead of 54.5 ms a step against insertion by size, and a
-/// weaker growth of the step cost with N (docs/rapier-notes.md, "Where the time goes").
+/// storage: measured on the packer (10,000 PCA spheres to w/c 0.3, two runs each), rapier's step took
+/// 17.0–18.2 ms against 18.5–21.2 ms with the bodies inserted by size (docs/rapier-notes.md, "Where the
+/// time goes", has a probe with the same trend).
 pub(super) fn z_order(spheres: &[Sphere]) -> Vec<usize> {
     let lo: [f64; 3] = std::array::from_fn(|k| {
         spheres.iter().map(|s| s.center[k]).fold(f64::INFINITY, f64::min)
@@ -458,6 +467,7 @@ impl Sim {
             attracting_pairs: 0,
             profile: StepProfile::default(),
             wall_speed: 0.0,
+            contact_stiffening: 1.0,
             order: Vec::new(),
         };
         if cfg!(feature = "profile") {
@@ -627,10 +637,20 @@ impl Sim {
         let tau = (DEFAULT_DT / dt) as f32;
         let p = &mut self.world.integration_parameters;
         p.dt = dt as f32;
-        p.contact_softness = SpringCoefficients::new(30.0 * tau, 10.0);
-        p.static_contact_softness = SpringCoefficients::new(60.0 * tau, 10.0);
+        let k = self.contact_stiffening as f32;
+        p.contact_softness = SpringCoefficients::new(30.0 * tau * k, 10.0);
+        p.static_contact_softness = SpringCoefficients::new(60.0 * tau * k, 10.0);
         p.normalized_max_corrective_velocity = 3.0 * tau;
         p.normalized_max_linear_velocity = 400.0 * tau;
+    }
+
+    /// Multiplies the natural frequency of rapier's contact springs by `factor` (for every dt). A soft
+    /// contact carries a load by overlapping, and the overlap under a given load falls as 1/factor²
+    /// (measured on a settled bed of 2,560 equal spheres: a largest overlap of 0.047, 0.012 and 0.005 of
+    /// the radius at factors 1, 2 and 4).
+    pub(super) fn stiffen_contacts(&mut self, factor: f64) {
+        self.contact_stiffening = factor;
+        self.set_dt(self.dt);
     }
 
     /// Adds a wall on face (axis, sign) with its inner face at `face`; `span` is the half extent of the

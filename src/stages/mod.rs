@@ -547,6 +547,7 @@ method = "rsa"
             ("pack.compaction_friction=-0.1", "pack.compaction_friction"),
             ("pack.agitation=nan", "pack.agitation"),
             ("pack.agitation=-1", "pack.agitation"),
+            ("pack.remap=\"centres\"", "pack.remap"),
         ] {
             let e = load_text(&compaction, &[set]).unwrap_err();
             assert_eq!(e.exit_code(), 2);
@@ -554,6 +555,11 @@ method = "rsa"
         }
         let e = load_text(&compaction, &[jammed, "pack.shrink_rate=0.05"]).unwrap_err();
         assert!(e.to_string().contains("pack.shrink_rate"), "{e}");
+        let e = load_text(&compaction, &["pack.remap=\"centres\""]).unwrap_err();
+        assert!(
+            e.to_string().contains("`velocity` or `positions`"),
+            "the allowed values: {e}"
+        );
     }
 
     #[test]
