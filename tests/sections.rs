@@ -306,10 +306,9 @@ fn sections_without_a_table_run_with_the_defaults() {
 }
 
 /// The bulk of PCC at w/c 0.2 (10,000 particles, sections every 0.25 µm) is a bulk with the affine remap
-/// and not one with the walls alone, which sweep the fines out of the centre. Heavy (two 10,000-particle
-/// compactions): `cargo test --release --test sections -- --ignored`.
+/// and not one with the walls alone, which sweep the fines out of the centre. Two 10,000-particle
+/// compactions: 34 s in a release build, since the remap became a velocity field.
 #[test]
-#[ignore = "two 10,000-particle compactions; run with --release -- --ignored"]
 fn the_walls_alone_leave_a_bulk_that_is_not_one() {
     let dir = tempfile::tempdir().unwrap();
     for (affine, verdict) in [("true", "homogeneous"), ("false", "not homogeneous")] {

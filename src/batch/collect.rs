@@ -343,6 +343,19 @@ pub fn collect(study: &Study) -> Result<Collected> {
         result.tables.push(path);
     }
     result.plots = plot_profiles(study, &combined, &plot_dir)?;
+    // A collect owns its folder: tables and charts of an earlier collect that this one did not write
+    // (a case or a stage the study no longer has) are removed.
+    let written: Vec<&PathBuf> = result.tables.iter().chain(&result.plots).collect();
+    for folder in [&dir, &plot_dir] {
+        for entry in std::fs::read_dir(folder).map_err(|e| Error::io(folder, e))? {
+            let path = entry.map_err(|e| Error::io(folder, e))?.path();
+            // Each chart's SVG lies beside its PNG.
+            let png = path.with_extension("png");
+            if path.is_file() && !written.contains(&&path) && !written.contains(&&png) {
+                std::fs::remove_file(&path).map_err(|e| Error::io(&path, e))?;
+            }
+        }
+    }
     Ok(result)
 }
 
