@@ -85,12 +85,20 @@ fn a_study_plans_runs_resumes_and_collects() {
     let collect = out.join("collect");
     let kept = collect.join("plots/profile_area_fraction_norm_by_cement_mix.water_cement_0.4.svg");
     assert!(kept.exists());
-    for stale in ["clusters.csv", "plots/profile_old_case.png", "plots/profile_old_case.svg"] {
+    for stale in [
+        "clusters.csv",
+        "plots/profile_old_case.png",
+        "plots/profile_old_case.svg",
+    ] {
         std::fs::write(collect.join(stale), "stale").unwrap();
     }
     let o = spacepack(&["-q", "sweep", "collect", &s]);
     assert!(o.status.success(), "{}", stderr(&o));
-    for stale in ["clusters.csv", "plots/profile_old_case.png", "plots/profile_old_case.svg"] {
+    for stale in [
+        "clusters.csv",
+        "plots/profile_old_case.png",
+        "plots/profile_old_case.svg",
+    ] {
         assert!(!collect.join(stale).exists(), "{stale} survived");
     }
     assert!(kept.exists() && collect.join("profile.csv").exists());

@@ -246,10 +246,7 @@ impl Method for Compaction {
                 solver,
                 overlap,
                 relax,
-                knob(
-                    "initial_volume_fraction",
-                    [V::F(0.3), V::F(0.1), V::F(0.1)],
-                ),
+                knob("initial_volume_fraction", [V::F(0.3), V::F(0.1), V::F(0.1)]),
             ],
             defaults: to_table(&CompactionParams::defaults()),
         }

@@ -327,7 +327,10 @@ pub(super) struct Sim {
 /// time goes", has a probe with the same trend).
 pub(super) fn z_order(spheres: &[Sphere]) -> Vec<usize> {
     let lo: [f64; 3] = std::array::from_fn(|k| {
-        spheres.iter().map(|s| s.center[k]).fold(f64::INFINITY, f64::min)
+        spheres
+            .iter()
+            .map(|s| s.center[k])
+            .fold(f64::INFINITY, f64::min)
     });
     let hi: [f64; 3] = std::array::from_fn(|k| {
         spheres
@@ -954,7 +957,9 @@ impl Sim {
                 }
                 let (i, j) = ((a - 1) as usize, (b - 1) as usize);
                 let (i, j) = (i.min(j), i.max(j));
-                let d = std::array::from_fn::<f64, 3, _>(|k| spheres[i].center[k] - spheres[j].center[k]);
+                let d = std::array::from_fn::<f64, 3, _>(|k| {
+                    spheres[i].center[k] - spheres[j].center[k]
+                });
                 visit(i, j, (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt());
             }
         })
@@ -1057,6 +1062,40 @@ mod tests {
         s.attraction = attraction;
         s.resolve([0.0; 3], Some(DEFAULT_DT), MassModel::Uniform);
         s
+    }
+
+    #[test]
+    fn z_order_interleaves_the_axes_and_packings_come_back_in_input_order() {
+        // The eight corners of a cube, given in reverse Morton order: Z-order is x fastest, then y, then z.
+        let corners: Vec<Sphere> = (0..8u64)
+            .rev()
+            .map(|c| Sphere {
+                id: 100 + c,
+                center: [(c & 1) as f64, (c >> 1 & 1) as f64, (c >> 2 & 1) as f64]
+                    .map(|x| 10.0 * x),
+                radius: 1.0,
+            })
+            .collect();
+        assert_eq!(z_order(&corners), vec![7, 6, 5, 4, 3, 2, 1, 0]);
+        let sim = Sim::new("test", &corners, &settings(None), DEFAULT_DT, true);
+        assert_eq!(sim.ids, (100..108).collect::<Vec<u64>>());
+        let p = sim.packing([-1.0; 3], [11.0; 3], [0.0; 3]);
+        for (a, b) in p.spheres.iter().zip(&corners) {
+            assert_eq!((a.id, a.center, a.radius), (b.id, b.center, b.radius));
+        }
+        // The step checks see the pairs by their input indices: corners 7 and 6 (x 10 and 0) overlap.
+        let mut touching = corners.clone();
+        touching[1].center[0] = touching[0].center[0] - 1.5;
+        let mut sim = Sim::new("test", &touching, &settings(None), DEFAULT_DT, true);
+        sim.world.step();
+        let p = sim.packing([-1.0; 3], [11.0; 3], [0.0; 3]);
+        let d = sim.diagnose(&p, 0.0);
+        assert_eq!(d.overlapping_pairs, 1);
+        assert!((d.max_overlap_rel - diagnose_exact(&p).max_overlap_rel).abs() < 1e-12);
+    }
+
+    fn diagnose_exact(p: &Packing) -> Diagnostics {
+        crate::geometry::contacts::diagnose(p, 0.0)
     }
 
     fn attraction(model: Model) -> Attraction {
