@@ -568,9 +568,22 @@ pub fn compact_around(
     // The overlap is checked every CHECK_EVERY steps; to find the jam, every step (the walls must stop
     // within a step or two of it, since the velocity remap's contacts hide the approach until then).
     let check_every = if to_jam { 1 } else { CHECK_EVERY };
-    let nominal = ((h0 - h_target) / (0.02 * r_min)).ceil() as u64;
+    // The expected compression steps, for the progress bar's ETA and the stall limit: the walls' travel
+    // over their mean travel per step (the adaptive schedule averages about 0.2 r_min per 1/60 s with
+    // the velocity remap: 237 steps for 10,000 PCA spheres to w/c 0.3, 510 for 100,000), or the
+    // quasi-static strain steps where friction or a jam search caps the rate.
+    let per_step = match settings.shrink_rate {
+        ShrinkRate::Fixed(r) => r,
+        ShrinkRate::Schedule(ShrinkSchedule::Adaptive) => 0.2 * dt / DEFAULT_DT,
+    };
+    let mut nominal = (h0 - h_target) / (per_step * r_min);
+    if mu_compression > 0.0 || to_jam {
+        nominal =
+            nominal.max((h0 / h_target).ln() / (FRICTIONAL_STRAIN_PER_STEP * dt / DEFAULT_DT));
+    }
+    let nominal = nominal.ceil() as u64;
     let max_compress_steps = 20 * nominal + 10_000;
-    let progress = Progress::new("compaction", nominal + 500);
+    let progress = Progress::new("compaction", nominal + 100);
     let (mut h, mut f, mut held) = (h0, 1.0f64, 0u64);
     let mut step = 0u64;
     let mut hold_start: Option<u64> = None;
