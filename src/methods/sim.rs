@@ -318,6 +318,8 @@ pub(super) struct Sim {
     pub(super) contact_stiffening: f64,
     /// The spheres' order in the world: body i is sphere `order[i]` of the input (Z-order, [`z_order`]).
     pub(super) order: Vec<usize>,
+    /// The affine velocity field of the current step, one entry per sphere (empty without a strain).
+    affine_field: Vec<Vector>,
 }
 
 /// The indices of `spheres` in Z-order (Morton order) of their centres, 21 bits per axis over the centres'
@@ -472,6 +474,7 @@ impl Sim {
             wall_speed: 0.0,
             contact_stiffening: 1.0,
             order: Vec::new(),
+            affine_field: Vec::new(),
         };
         if cfg!(feature = "profile") {
             sim.world.physics_pipeline.counters.enable();
@@ -795,20 +798,18 @@ impl Sim {
     ) -> Result<StepState> {
         let started = std::time::Instant::now();
         self.time_step_rule(step, dt_max)?;
-        let affine: Vec<Vector> = if strain == 0.0 {
-            Vec::new()
-        } else {
+        // The field each sphere gets, kept in a buffer reused every step (no allocation on the hot path).
+        let mut affine = std::mem::take(&mut self.affine_field);
+        affine.clear();
+        if strain != 0.0 {
             let rate = (strain / self.dt) as f32;
-            self.balls
-                .iter()
-                .map(|&h| {
-                    let b = &mut self.world.bodies[h];
-                    let va = b.translation() * rate;
-                    b.set_linvel(b.linvel() + va, true);
-                    va
-                })
-                .collect()
-        };
+            for &h in &self.balls {
+                let b = &mut self.world.bodies[h];
+                let va = b.translation() * rate;
+                b.set_linvel(b.linvel() + va, true);
+                affine.push(va);
+            }
+        }
         self.apply_attraction(lo, hi);
         let before = started.elapsed().as_secs_f64();
         timed(&mut self.profile.rapier, || self.world.step());
@@ -836,6 +837,7 @@ impl Sim {
             let k = 1.0 / (1.0 + dt * b.linear_damping());
             b.set_linvel(b.linvel() - *va * k, false);
         }
+        self.affine_field = affine;
         let (mut e, mut m) = (0.0, 0.0);
         for (i, &h) in self.balls.iter().enumerate() {
             let b = &self.world.bodies[h];
