@@ -274,6 +274,7 @@ mod tests {
                     radius: r2,
                 },
             ],
+            grains: None,
         }
     }
 
@@ -321,6 +322,7 @@ mod tests {
             box_min: [0.0; 3],
             box_max: [100.0; 3],
             spheres,
+            grains: None,
         };
         let d = diagnose(&p, 0.01);
         assert_eq!((d.contacts, d.overlapping_pairs), (1, 0));

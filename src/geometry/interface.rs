@@ -552,6 +552,7 @@ mod tests {
             box_min: [0.0; 3],
             box_max: [8.0; 3],
             spheres,
+            grains: None,
         };
         let prof = wall_profile(&p, 0.5, 4);
         let exact = |a: f64, b: f64| {

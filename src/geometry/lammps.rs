@@ -276,6 +276,7 @@ fn spheres_of(path: &Path, snap: &Snapshot) -> Result<Packing> {
         box_min: snap.box_min,
         box_max: snap.box_max,
         spheres,
+        grains: None,
     })
 }
 

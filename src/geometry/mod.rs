@@ -1,11 +1,13 @@
 //! Spheres in a box: packings and their files ([`packing`]; LAMMPS dumps, [`lammps`]; packing-generation's
-//! `.xyzd`, [`xyzd`]), the neighbour grid ([`grid`]), overlap and contact diagnostics ([`contacts`]) and the
-//! tessellated sphere surface ([`tessellation`]).
+//! `.xyzd`, [`xyzd`]), the neighbour grid ([`grid`]), overlap and contact diagnostics ([`contacts`]), the
+//! tessellated sphere surface ([`tessellation`]) and the convex polyhedra of angular grains
+//! ([`polyhedron`]).
 
 pub mod contacts;
 pub mod grid;
 pub mod interface;
 pub mod lammps;
 pub mod packing;
+pub mod polyhedron;
 pub mod tessellation;
 pub mod xyzd;

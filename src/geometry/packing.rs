@@ -22,6 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::base::error::{Error, Result};
 use crate::base::io::{write_atomic, write_json_atomic};
+use crate::geometry::polyhedron::Polyhedron;
 
 /// How far (relative to its radius) a sphere read from a file may poke through a box wall before the file
 /// is rejected. Dynamic packings end with wall contacts of this order or far less.
@@ -53,6 +54,27 @@ pub struct Packing {
     pub box_min: [f64; 3],
     pub box_max: [f64; 3],
     pub spheres: Vec<Sphere>,
+    /// The particles' shapes and orientations when they are not spheres (None: spheres). Each sphere is
+    /// then the particle's equivalent-volume sphere: its centre is the particle's centroid and its radius
+    /// the equivalent-volume radius.
+    pub grains: Option<Grains>,
+}
+
+/// The shapes of a packing of convex grains: a library of body-frame polyhedra (unit equivalent-volume
+/// diameter, see [`crate::geometry::polyhedron`]) and, for each particle in the order of
+/// [`Packing::spheres`], which shape it is and how it is turned.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grains {
+    pub shapes: Vec<Polyhedron>,
+    pub poses: Vec<Pose>,
+}
+
+/// One particle's shape (an index into [`Grains::shapes`]) and orientation: the unit quaternion
+/// [w, x, y, z] that rotates the body frame into the world.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    pub shape: u32,
+    pub q: [f64; 4],
 }
 
 impl Packing {
@@ -121,6 +143,7 @@ pub(crate) fn sample_with_corner(box_min: [f64; 3]) -> Packing {
                 radius: std::f64::consts::PI,
             },
         ],
+        grains: None,
     }
 }
 
@@ -268,6 +291,7 @@ pub fn read_packing(csv_path: &Path, bounds: Option<([f64; 3], [f64; 3])>) -> Re
         box_min,
         box_max,
         spheres,
+        grains: None,
     })
 }
 
@@ -437,6 +461,7 @@ mod tests {
                     .iter()
                     .map(|(&id, &(x, y, z, r))| Sphere { id, center: [x, y, z], radius: r })
                     .collect(),
+                grains: None,
             };
             write_csv(&csv, &p).unwrap();
             proptest::prop_assert_eq!(read_packing(&csv, Some((p.box_min, p.box_max))).unwrap(), p);

@@ -167,6 +167,7 @@ pub fn read_xyzd(path: &Path, bounds: Option<([f64; 3], [f64; 3])>) -> Result<Pa
         box_min,
         box_max,
         spheres,
+        grains: None,
     })
 }
 

@@ -270,6 +270,7 @@ pub fn pack_around(
             box_min,
             box_max,
             spheres,
+            grains: None,
         },
         attempts,
     })

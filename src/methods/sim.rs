@@ -1159,6 +1159,7 @@ impl Sim {
             box_min: [0, 1, 2].map(|k| lo[k] + offset[k]),
             box_max: [0, 1, 2].map(|k| hi[k] + offset[k]),
             spheres,
+            grains: None,
         }
     }
 }
@@ -1566,6 +1567,7 @@ mod tests {
             box_min: [-1.0, -1.0, 0.0],
             box_max: [1.0, 1.0, 25.0],
             spheres,
+            grains: None,
         };
         (sim, packing)
     }

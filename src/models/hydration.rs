@@ -918,6 +918,7 @@ mod tests {
                 center: [50.0; 3],
                 radius: 20.0,
             }],
+            grains: None,
         }
     }
 
@@ -951,6 +952,7 @@ mod tests {
                     radius,
                 })
                 .collect(),
+            grains: None,
         };
         let mut m = Model::new(&packing, params(0.05, Curing::Sealed, 1), 1).unwrap();
         m.r_out = shell.to_vec();
@@ -1079,6 +1081,7 @@ mod tests {
             box_min: [0.0; 3],
             box_max: [2.0 * a; 3],
             spheres,
+            grains: None,
         }
     }
 
@@ -1152,6 +1155,7 @@ mod tests {
                     radius: 10.0,
                 },
             ],
+            grains: None,
         };
         let m = Model::new(&packing, params(0.05, Curing::Sealed, 6), 11).unwrap();
         for i in 0..3 {
@@ -1234,6 +1238,7 @@ mod tests {
                 center: [30.5, 20.0, 20.0],
                 radius: 1.0,
             }],
+            grains: None,
         };
         let mut m = Model::new(&packing, params(0.05, Curing::Sealed, 6), 1).unwrap();
         let water = m.water0;

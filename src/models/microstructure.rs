@@ -381,6 +381,7 @@ pub(crate) mod tests {
                     radius,
                 })
                 .collect(),
+            grains: None,
         };
         let p = Params {
             k0: 0.05,

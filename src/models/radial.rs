@@ -510,6 +510,7 @@ mod tests {
                     radius: r,
                 })
                 .collect(),
+            grains: None,
         }
     }
 

@@ -1347,6 +1347,7 @@ mod tests {
                     radius: *r,
                 })
                 .collect(),
+            grains: None,
         }
     }
 

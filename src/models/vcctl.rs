@@ -329,6 +329,7 @@ mod tests {
                     radius: 0.4,
                 },
             ],
+            grains: None,
         }
     }
 
@@ -433,6 +434,7 @@ mod tests {
                 center: [10.0; 3],
                 radius: 7.0,
             }],
+            grains: None,
         };
         let coarse = voxelize(
             &p,
@@ -495,6 +497,7 @@ mod tests {
                 center: [3.0, 12.0, 12.0],
                 radius: 2.0,
             }],
+            grains: None,
         };
         let grain = Grain::of(&p, 6.0);
         let params = Params {

@@ -392,6 +392,7 @@ mod tests {
                 center,
                 radius,
             }],
+            grains: None,
         }
     }
 

@@ -1037,6 +1037,7 @@ mod tests {
             box_min: [0.0; 3],
             box_max: [cells as f64 * a; 3],
             spheres,
+            grains: None,
         }
     }
 
@@ -1075,6 +1076,7 @@ mod tests {
             box_min: [0.0; 3],
             box_max: [20.0; 3],
             spheres,
+            grains: None,
         };
         let corrected = pair_correlation(&p, PairDistance::Centres, 8.0, 8, true, None);
         let naive = pair_correlation(&p, PairDistance::Centres, 8.0, 8, false, None);
@@ -1121,6 +1123,7 @@ mod tests {
             box_min: [0.0; 3],
             box_max: [l; 3],
             spheres,
+            grains: None,
         };
         let gaps = pair_correlation(&p, PairDistance::Gaps, 6.0, 6, true, None);
         for b in &gaps {
@@ -1178,6 +1181,7 @@ mod tests {
             box_min: [0.0; 3],
             box_max: [l; 3],
             spheres,
+            grains: None,
         };
         let with = pair_correlation(&p, PairDistance::Centres, 8.0, 8, true, Some(&grain));
         let without = pair_correlation(&p, PairDistance::Centres, 8.0, 8, true, None);
@@ -1206,6 +1210,7 @@ mod tests {
                     radius: 1.0,
                 },
             ],
+            grains: None,
         };
         let per = per_sphere(&p, 0.01);
         assert!((per.nn_gap[0] - 0.01).abs() < 1e-12 && (per.nn_gap[1] - 0.01).abs() < 1e-12);
@@ -1236,6 +1241,7 @@ mod tests {
             box_min: [0.0; 3],
             box_max: [20.0; 3],
             spheres,
+            grains: None,
         };
         let per = per_sphere(&p, 0.01);
         assert_eq!(per.contacts, vec![1, 2, 2, 1, 1, 1, 0]);
