@@ -449,11 +449,15 @@ pub struct BulkHalves {
     pub inner: f64,
     /// (inner − outer) / mean of both.
     pub relative_difference: f64,
-    /// Standard error of inner − outer from the scatter between rows, each half counted as
-    /// max(1, width / d_c) independent samples: sections closer than d_c see the same particles, d_c the
-    /// mean diameter weighted as the quantity weighs them (by volume, Σd⁴/Σd³, for V_V; by surface, the
-    /// Sauter diameter Σd³/Σd², for S_V).
-    pub standard_error: f64,
+    /// Standard error of inner − outer under a homogeneous bulk ([`difference_of_means`]): each half's
+    /// rows are a correlated series, worth n_eff = width / ℓ independent samples, its variance corrected
+    /// for the bias of a short correlated series. None when a half is no wider than ℓ (n_eff ≤ 1: its
+    /// own rows cannot tell its noise).
+    pub standard_error: Option<f64>,
+    /// The correlation length ℓ used, µm: [`BULK_CORRELATION_FACTOR`] × Σd⁴/Σd³.
+    pub correlation_length_um: f64,
+    /// n_eff of the narrower half, width / ℓ.
+    pub independent_samples: f64,
     /// |inner − outer| exceeds both `tolerance` × the mean and twice the standard error.
     pub differs: bool,
 }
@@ -465,18 +469,64 @@ pub struct BulkHomogeneity {
     /// Where the halves meet, µm from the interface.
     pub split_um: f64,
     pub quantities: Vec<BulkHalves>,
-    /// "homogeneous" or "not homogeneous" (some quantity differs), or "too few rows" (fewer than two rows
-    /// in a half).
+    /// "homogeneous" or "not homogeneous" (some quantity differs), "too few rows" (fewer than two rows
+    /// in a half), or "too narrow" (no half wider than the correlation length: no standard error).
     pub verdict: &'static str,
 }
 
 /// The quantities [`bulk_homogeneity`] compares, in order.
 pub const BULK_QUANTITIES: [&str; 2] = ["slab_volume_fraction", "surface_density"];
 
+/// ℓ / (Σd⁴/Σd³): the integrated correlation length of the bulk rows' V_V and S_V over the
+/// volume-weighted mean diameter. For spheres placed independently (a Boolean model) the integrated
+/// autocorrelation of thin-slab V_V along the axis is (5/6)·Σd⁶/Σd⁵ and that of section S_V is
+/// (3π²/32)·Σd⁴/Σd³ (the square of each sphere's integral over its squared profile); a dense packing's
+/// exclusion makes the covariance negative beyond about one mean diameter and halves that. Measured on
+/// PCA packings compacted to w/c 0.30 (the guide, "Is the bulk a bulk?"): 0.45–0.6 × Σd⁴/Σd³ from the
+/// autocorrelation of central-cube slabs (Geyer's initial positive sequence), and 0.5 from the scatter of
+/// inner − outer over replicates.
+pub const BULK_CORRELATION_FACTOR: f64 = 0.5;
+
+/// The correlation length ℓ of the bulk rows, µm: [`BULK_CORRELATION_FACTOR`] × Σd⁴/Σd³ of `diameters`
+/// (0 when there are none).
+pub fn bulk_correlation_length(diameters: impl Iterator<Item = f64>) -> f64 {
+    let (m3, m4) = diameters.fold((0.0, 0.0), |(a, b), d| (a + d.powi(3), b + d.powi(4)));
+    if m3 > 0.0 {
+        BULK_CORRELATION_FACTOR * m4 / m3
+    } else {
+        0.0
+    }
+}
+
+/// The variance of the mean of `v`, a stationary series worth `n_eff` independent samples (n_eff =
+/// width / ℓ, ℓ the integrated correlation length, at most the number of rows n): σ²/n_eff, with σ²
+/// estimated from the sample variance s² corrected for its bias, E[s²] = σ²·(n − n/n_eff)/(n − 1)
+/// (Bayley & Hammersley 1946, J. R. Stat. Soc. Suppl. 8, 184): s²·(n − 1)/(n·(n_eff − 1)). None when
+/// n_eff ≤ 1 (the series is no longer than its correlation: its scatter says nothing of its mean's).
+pub fn variance_of_mean(v: &[f64], n_eff: f64) -> Option<f64> {
+    let n = v.len() as f64;
+    let n_eff = n_eff.min(n);
+    if v.len() < 2 || n_eff <= 1.0 {
+        return None;
+    }
+    let mean = v.iter().sum::<f64>() / n;
+    let s2 = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    Some(s2 * (n - 1.0) / (n * (n_eff - 1.0)))
+}
+
+/// inner − outer of the means of two series and its standard error ([`variance_of_mean`] of each, the
+/// halves taken as independent), with `n_eff` the independent samples of each half.
+pub fn difference_of_means(outer: &[f64], inner: &[f64], n_eff: [f64; 2]) -> (f64, Option<f64>) {
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let se = variance_of_mean(outer, n_eff[0])
+        .zip(variance_of_mean(inner, n_eff[1]))
+        .map(|(a, b)| (a + b).sqrt());
+    (mean(inner) - mean(outer), se)
+}
+
 /// [`BulkHomogeneity`] of `profile`, with `tolerance` the relative difference that counts (the ITZ
-/// tolerance) and `d_c` the correlation lengths of the sections for V_V and for S_V (µm, see
-/// [`BulkHalves::standard_error`]).
-pub fn bulk_homogeneity(profile: &Profile, tolerance: f64, d_c: [f64; 2]) -> BulkHomogeneity {
+/// tolerance) and `ell` the correlation length of the rows, µm ([`bulk_correlation_length`]).
+pub fn bulk_homogeneity(profile: &Profile, tolerance: f64, ell: f64) -> BulkHomogeneity {
     let from = profile.settings.bulk_from_um;
     let half = profile.frame.walls.half;
     let split = 0.5 * (from + half);
@@ -488,12 +538,6 @@ pub fn bulk_homogeneity(profile: &Profile, tolerance: f64, d_c: [f64; 2]) -> Bul
     let (outer, inner): (Vec<&SectionRow>, Vec<&SectionRow>) =
         rows.iter().partition(|r| r.distance_um < split);
     let mut quantities = Vec::new();
-    let stats = |v: &[f64]| {
-        let n = v.len() as f64;
-        let mean = v.iter().sum::<f64>() / n;
-        let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
-        (mean, var)
-    };
     let enough = outer.len() >= 2 && inner.len() >= 2;
     if enough {
         type Measure = fn(&SectionRow) -> Option<f64>;
@@ -501,25 +545,28 @@ pub fn bulk_homogeneity(profile: &Profile, tolerance: f64, d_c: [f64; 2]) -> Bul
             SectionRow::slab_volume_fraction,
             SectionRow::surface_density,
         ];
-        for ((name, f), d) in BULK_QUANTITIES.into_iter().zip(measures).zip(d_c) {
-            let n_eff = |w: f64| (w / d.max(f64::MIN_POSITIVE)).max(1.0);
-            let (n_o, n_i) = (n_eff(split - from), n_eff(half - split));
+        let n_eff = |w: f64| w / ell.max(f64::MIN_POSITIVE);
+        let widths = [split - from, half - split];
+        let mean_of = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        for (name, f) in BULK_QUANTITIES.into_iter().zip(measures) {
             let o: Vec<f64> = outer.iter().filter_map(|r| f(r)).collect();
             let i: Vec<f64> = inner.iter().filter_map(|r| f(r)).collect();
             if o.len() < 2 || i.len() < 2 {
                 continue;
             }
-            let ((mo, vo), (mi, vi)) = (stats(&o), stats(&i));
+            let (diff, se) = difference_of_means(&o, &i, widths.map(n_eff));
+            let (mo, mi) = (mean_of(&o), mean_of(&i));
             let mean = 0.5 * (mo + mi);
-            let se = (vo / n_o + vi / n_i).sqrt();
-            let diff = mi - mo;
             quantities.push(BulkHalves {
                 quantity: name,
                 outer: mo,
                 inner: mi,
                 relative_difference: if mean != 0.0 { diff / mean } else { 0.0 },
                 standard_error: se,
-                differs: diff.abs() > tolerance * mean.abs() && diff.abs() > 2.0 * se,
+                correlation_length_um: ell,
+                independent_samples: n_eff(widths[0].min(widths[1])),
+                differs: se
+                    .is_some_and(|se| diff.abs() > tolerance * mean.abs() && diff.abs() > 2.0 * se),
             });
         }
     }
@@ -527,6 +574,8 @@ pub fn bulk_homogeneity(profile: &Profile, tolerance: f64, d_c: [f64; 2]) -> Bul
         "too few rows"
     } else if quantities.iter().any(|q| q.differs) {
         "not homogeneous"
+    } else if quantities.iter().all(|q| q.standard_error.is_none()) {
+        "too narrow"
     } else {
         "homogeneous"
     };
@@ -1390,13 +1439,13 @@ mod tests {
             ..settings(0.25, 0.125)
         };
         let uniform = analyse(&boolean(|_| 100), &s).unwrap();
-        let h = bulk_homogeneity(&uniform, 0.05, [2.0; 2]);
+        let h = bulk_homogeneity(&uniform, 0.05, 2.0);
         assert_eq!(h.verdict, "homogeneous", "{h:?}");
         assert!((h.split_um - 18.75).abs() < 1e-12);
         // Half the spheres in the outer half of the bulk (12.5 ≤ d < 18.75).
         let graded = boolean(|d| if (12.5..18.75).contains(&d) { 50 } else { 100 });
         let graded = analyse(&graded, &s).unwrap();
-        let h = bulk_homogeneity(&graded, 0.05, [2.0; 2]);
+        let h = bulk_homogeneity(&graded, 0.05, 2.0);
         assert_eq!(h.verdict, "not homogeneous", "{h:?}");
         let vv = &h.quantities[0];
         assert_eq!(vv.quantity, "slab_volume_fraction");
@@ -1407,7 +1456,85 @@ mod tests {
             ..settings(0.25, 0.125)
         };
         let p = analyse(&boolean(|_| 100), &thin).unwrap();
-        assert_eq!(bulk_homogeneity(&p, 0.05, [2.0; 2]).verdict, "too few rows");
+        assert_eq!(bulk_homogeneity(&p, 0.05, 2.0).verdict, "too few rows");
+    }
+
+    /// An AR(1) series x_k = a·x_{k−1} + e_k (unit innovations, stationary start) and the exact
+    /// variance of its n-point mean: Var(x̄) = σ²/n·[1 + 2Σ_{k<n}(1 − k/n)·a^k], σ² = 1/(1 − a²).
+    fn ar1(rng: &mut ChaCha8Rng, a: f64, n: usize, slope: f64) -> Vec<f64> {
+        let mut x: f64 = rng.sample::<f64, _>(rand_distr::StandardNormal) / (1.0 - a * a).sqrt();
+        (0..n)
+            .map(|k| {
+                if k > 0 {
+                    x = a * x + rng.sample::<f64, _>(rand_distr::StandardNormal);
+                }
+                x + slope * k as f64
+            })
+            .collect()
+    }
+
+    fn ar1_variance_of_mean(a: f64, n: usize) -> f64 {
+        let nf = n as f64;
+        let sum: f64 = (1..n)
+            .map(|k| (1.0 - k as f64 / nf) * a.powi(k as i32))
+            .sum();
+        (1.0 + 2.0 * sum) / (nf * (1.0 - a * a))
+    }
+
+    #[test]
+    fn the_variance_of_a_correlated_mean_is_unbiased_for_ar1() {
+        // a = 0.8: an integrated correlation time (1 + a)/(1 − a) = 9 rows; 90 rows are worth ~10.
+        let (a, n) = (0.8, 90);
+        let exact = ar1_variance_of_mean(a, n);
+        let n_eff = 1.0 / ((1.0 - a * a) * exact);
+        assert!((n_eff - 10.5).abs() < 0.5, "{n_eff}");
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let seeds = 4000;
+        let (mut est, mut naive) = (0.0, 0.0);
+        for _ in 0..seeds {
+            let v = ar1(&mut rng, a, n, 0.0);
+            est += variance_of_mean(&v, n_eff).unwrap() / seeds as f64;
+            let m = v.iter().sum::<f64>() / n as f64;
+            let s2 = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64;
+            naive += s2 / n_eff / seeds as f64;
+        }
+        // E[s²] = σ²(n − n/n_eff)/(n − 1) exactly, so the corrected estimate is unbiased (4000 draws:
+        // ±2 %); the plain s²/n_eff is low by (n − n/n_eff)/(n − 1), 10 % here.
+        assert!(close(est, exact, 0.03), "{est} against {exact}");
+        assert!(naive < 0.93 * exact, "{naive} against {exact}");
+        // No variance from a half no longer than its correlation.
+        assert_eq!(variance_of_mean(&[1.0, 2.0, 3.0], 1.0), None);
+        // Independent rows: the plain s²/n.
+        let v = [1.0, 2.0, 4.0, 7.0];
+        assert!(close(variance_of_mean(&v, 4.0).unwrap(), 7.0 / 4.0, 1e-12));
+    }
+
+    #[test]
+    fn a_stationary_bulk_rarely_differs_and_a_graded_one_does() {
+        let (a, n) = (0.8, 60);
+        let exact = ar1_variance_of_mean(a, n);
+        let n_eff = 1.0 / ((1.0 - a * a) * exact);
+        let se_true = (2.0 * exact).sqrt();
+        let mut rng = ChaCha8Rng::seed_from_u64(17);
+        let seeds = 2000;
+        let flagged = |rng: &mut ChaCha8Rng, slope: f64| {
+            (0..seeds)
+                .filter(|_| {
+                    let v = ar1(rng, a, 2 * n, slope);
+                    let (d, se) = difference_of_means(&v[..n], &v[n..], [n_eff; 2]);
+                    d.abs() > 2.0 * se.unwrap()
+                })
+                .count() as f64
+                / seeds as f64
+        };
+        // Stationary: |inner − outer| > 2 SE about 5 % of the time (a normal 4.6 %, a little more for a
+        // variance estimated from ~6 independent samples per half): at most 9 %.
+        let stationary = flagged(&mut rng, 0.0);
+        assert!((0.02..0.09).contains(&stationary), "{stationary}");
+        // A linear gradient whose inner − outer is 5 true standard errors: flagged almost always.
+        let slope = 5.0 * se_true / n as f64;
+        let graded = flagged(&mut rng, slope);
+        assert!(graded > 0.95, "{graded}");
     }
 
     fn close(a: f64, b: f64, tol: f64) -> bool {

@@ -11,7 +11,6 @@ use serde_json::{Value, json};
 use super::{DISTANCE, MIN_WINDOW_D_MAX, SectionsTable, write_itz};
 use crate::base::error::Result;
 use crate::base::io::{cell, write_atomic};
-use crate::geometry::packing::Packing;
 use crate::models::stereology::{self, ItzPeak, Profile, Quantity, SectionRow, bulk_homogeneity};
 use crate::render::plot::{Chart, Series, line_chart};
 use crate::render::section_image::{section_png, thin_section_png};
@@ -34,7 +33,8 @@ pub fn run(ctx: &mut RunContext, table: &SectionsTable) -> Result<Value> {
     )?;
     let peaks = profile.peaks(table.peak_smoothing_um);
     write_peaks(&out.join("itz_peaks.csv"), &peaks, table.peak_smoothing_um)?;
-    let homogeneity = bulk_homogeneity(&profile, table.itz_tolerance, correlation_lengths(packing));
+    let ell = stereology::bulk_correlation_length(packing.spheres.iter().map(|s| 2.0 * s.radius));
+    let homogeneity = bulk_homogeneity(&profile, table.itz_tolerance, ell);
     write_homogeneity(&out.join("bulk_homogeneity.csv"), &homogeneity)?;
     let mut files = vec![
         "profile.csv".to_string(),
@@ -173,20 +173,6 @@ pub fn run(ctx: &mut RunContext, table: &SectionsTable) -> Result<Value> {
     }))
 }
 
-/// The correlation lengths of the sections for V_V and S_V (µm): the volume-weighted mean diameter
-/// Σd⁴/Σd³ and the Sauter diameter Σd³/Σd² (sections closer than these see the same particles).
-fn correlation_lengths(p: &Packing) -> [f64; 2] {
-    let (m2, m3, m4) = p.spheres.iter().fold((0.0, 0.0, 0.0), |(a, b, c), s| {
-        let d = 2.0 * s.radius;
-        (a + d * d, b + d.powi(3), c + d.powi(4))
-    });
-    if m2 > 0.0 {
-        [m4 / m3, m3 / m2]
-    } else {
-        [0.0; 2]
-    }
-}
-
 /// RMS differences over the rows between the sampled and the exact estimates: point fraction − A_A and
 /// (π/2)·P_L / L_A − 1.
 fn sampling_errors(p: &Profile) -> Value {
@@ -299,26 +285,31 @@ fn write_fractions(path: &Path, p: &Profile) -> Result<()> {
 }
 
 /// `bulk_homogeneity.csv`: one row per quantity (slab V_V, S_V; empty cells where a half has too few
-/// sections) with the outer and inner halves' means, their relative difference, its standard error,
-/// `differs` (1 when the halves differ, else 0) and the `verdict` of the whole table.
+/// sections) with the outer and inner halves' means, their relative difference, its standard error
+/// (empty when a half is no wider than the correlation length), `differs` (1 when the halves differ,
+/// else 0), the `verdict` of the whole table, the `correlation_length_um` ℓ and the
+/// `independent_samples` of a half (width / ℓ).
 fn write_homogeneity(path: &Path, h: &stereology::BulkHomogeneity) -> Result<()> {
     write_atomic(path, |w| {
         writeln!(
             w,
-            "quantity,split_um,outer,inner,relative_difference,standard_error,differs,verdict"
+            "quantity,split_um,outer,inner,relative_difference,standard_error,differs,verdict,\
+             correlation_length_um,independent_samples"
         )?;
         for name in stereology::BULK_QUANTITIES {
             let q = h.quantities.iter().find(|q| q.quantity == name);
             writeln!(
                 w,
-                "{name},{},{},{},{},{},{},{}",
+                "{name},{},{},{},{},{},{},{},{},{}",
                 h.split_um,
                 cell(q.map(|q| q.outer)),
                 cell(q.map(|q| q.inner)),
                 cell(q.map(|q| q.relative_difference)),
-                cell(q.map(|q| q.standard_error)),
+                cell(q.and_then(|q| q.standard_error)),
                 q.map_or(String::new(), |q| u8::from(q.differs).to_string()),
-                h.verdict
+                h.verdict,
+                cell(q.map(|q| q.correlation_length_um)),
+                cell(q.map(|q| q.independent_samples))
             )?;
         }
         Ok(())
