@@ -13,13 +13,15 @@
 //!
 //! **Is the bulk a bulk?** `manifest.json` has `results.sections.bulk_homogeneity`
 //! ([`crate::models::stereology::bulk_homogeneity`]): the bulk region split at the middle of
-//! [bulk_from_um, L/2], the slab V_V and S_V of its outer and inner halves, their difference against the
-//! scatter between sections (each half counted as width / d_c independent samples, d_c the mean diameter
-//! weighted by volume for V_V, Σd⁴/Σd³, and by surface for S_V, Σd³/Σd²), and the verdict `homogeneous` or `not homogeneous` (a
-//! difference beyond both `itz_tolerance` and two standard errors). A bulk that is not one is also a
+//! [bulk_from_um, L/2], the slab V_V and S_V of its outer and inner halves, their difference against its
+//! standard error under a homogeneous bulk (each half's rows a correlated series worth width / ℓ
+//! independent samples, ℓ = 0.5 Σd⁴/Σd³ the rows' measured correlation length, the rows' variance
+//! corrected for the bias of a short correlated series), and the verdict `homogeneous` or `not
+//! homogeneous` (a difference beyond both `itz_tolerance` and two standard errors), `too narrow` (no half
+//! wider than ℓ) or `too few rows`. A bulk that is not one is also a
 //! warning on stderr: the normalised profiles divide by it. The same numbers per quantity are in
 //! `bulk_homogeneity.csv` (`quantity`, `split_um`, `outer`, `inner`, `relative_difference`,
-//! `standard_error`, `differs` = 1 or 0, `verdict`), which `sweep collect` combines over replicates (the
+//! `standard_error`, `differs` = 1 or 0, `verdict`, `correlation_length_um`, `independent_samples`), which `sweep collect` combines over replicates (the
 //! mean of `differs` is the share of replicates whose bulk is not one; `verdict` is counted per value).
 
 use std::io::Write;
