@@ -54,9 +54,9 @@ struct StageArgs {
     /// take days.
     #[arg(long)]
     force: bool,
-    /// Continue the packing from the checkpoint in the output folder (a compaction interrupted by SIGTERM
-    /// or Ctrl-C, or one with pack.checkpoint_every_steps); without one, start from the beginning. The
-    /// scene and its --set overrides must be those of the interrupted run.
+    /// Continue the packing from the checkpoint in the output folder (a compaction or settle interrupted
+    /// by SIGTERM or Ctrl-C, or one with pack.checkpoint_every_steps); without one, start from the
+    /// beginning. The scene and its --set overrides must be those of the interrupted run.
     #[arg(long)]
     resume: bool,
 }

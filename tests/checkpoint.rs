@@ -2,7 +2,7 @@
 //! SPACEPACK_STOP_AFTER_STEP, which takes the path of a signal) or by SIGTERM and resumed with --resume
 //! ends with the bytes of a run that never stopped, for any thread count and with periodic checkpoints;
 //! a checkpoint of another scene, a corrupt one and a negative interval are refused; `sweep run` carries
-//! an interrupted task on.
+//! an interrupted task on. The gravity settle keeps the same contract.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -226,4 +226,82 @@ fn sweep_run_carries_interrupted_tasks_on_from_their_checkpoints() {
             50
         );
     }
+}
+
+/// Runs `spacepack -q --threads <threads> pack settle-mono.toml` at 300 spheres in an 80 × 80 × 200 µm
+/// container (320 steps to rest), stopping after step `stop` when given.
+fn settle(out: &Path, threads: &str, extra: &[&str], stop: Option<u64>) -> Output {
+    let s = scene("settle-mono.toml");
+    let out = out.display().to_string();
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_spacepack"));
+    cmd.args(["-q", "--threads", threads, "pack", &s, "--out", &out])
+        .args([
+            "--set",
+            "mix.particles=300",
+            "--set",
+            "pack.box_um=[80.0, 80.0, 200.0]",
+        ])
+        .args(extra)
+        .current_dir(env!("CARGO_MANIFEST_DIR"));
+    if let Some(n) = stop {
+        cmd.env(STOP, n.to_string());
+    }
+    cmd.output().unwrap()
+}
+
+#[test]
+fn a_resumed_settle_ends_with_the_bytes_of_one_that_never_stopped() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = dir.path().join("whole");
+    let o = settle(&whole, "1", &[], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!whole.join("checkpoint.bin").exists());
+    assert!(manifest(&whole)["results"]["pack"]["resumed_from_step"].is_null());
+    // Stopped while the spheres fall and once the bed is nearly at rest (320 steps).
+    for stop in [60, 300] {
+        let out = dir.path().join(format!("stopped-{stop}"));
+        assert_stopped(&settle(&out, "2", &[], Some(stop)), &out);
+        let o = settle(&out, "1", &["--resume"], None);
+        assert!(o.status.success(), "{}", stderr(&o));
+        for file in ["packing.csv", "compaction.csv"] {
+            assert!(
+                bytes(&out, file) == bytes(&whole, file),
+                "{file}, stop {stop}"
+            );
+        }
+        assert_eq!(manifest(&out)["results"]["pack"]["resumed_from_step"], stop);
+        assert!(!out.join("checkpoint.bin").exists());
+    }
+    // Periodic checkpoints change nothing either.
+    let out = dir.path().join("periodic");
+    let every = ["--set", "pack.checkpoint_every_steps=25"];
+    assert_stopped(&settle(&out, "1", &every, Some(110)), &out);
+    let o = settle(&out, "2", &[&every[..], &["--resume"]].concat(), None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(bytes(&out, "packing.csv") == bytes(&whole, "packing.csv"));
+    let c = &manifest(&out)["results"]["pack"]["checkpoints"];
+    // Steps 125, 150, …, 300 after the resume at 110.
+    assert!(c["written"].as_u64().unwrap() >= 8, "{c}");
+    // A checkpoint of another scene is refused, naming both, and kept.
+    let out = dir.path().join("other");
+    assert_stopped(&settle(&out, "1", &[], Some(30)), &out);
+    let theirs = manifest(&out)["scene_sha256"].as_str().unwrap().to_string();
+    let o = settle(&out, "1", &["--resume", "--set", "seed=6"], None);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("another scene") && e.contains(&theirs), "{e}");
+    assert!(out.join("checkpoint.bin").exists());
+    // A negative interval is named.
+    let o = settle(
+        &dir.path().join("negative"),
+        "1",
+        &["--set", "pack.checkpoint_every_steps=-1"],
+        None,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("pack.checkpoint_every_steps"),
+        "{}",
+        stderr(&o)
+    );
 }

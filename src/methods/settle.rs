@@ -17,6 +17,12 @@
 //! not meet its tolerances within [`MAX_HOLD_STEPS`] steps. `compaction.csv` (the bed height in
 //! `box_edge_um`) is written in every case. `[pack.attraction]` ([`super::attraction`]) adds an attraction
 //! between the grains; the manifest then gives its granular Bond number.
+//!
+//! **Checkpoints** ([`super::checkpoint`], as for the compaction): at the end of a step, every
+//! `checkpoint_every_steps` steps, by the wall-time default of a long run, or on SIGTERM/SIGINT (which then
+//! stops the run), the whole state (`Saved`: the simulation, the rows, the step, the simulated time and
+//! the step the bed came to rest) is written into the run folder; `--resume` carries on from it and ends
+//! with the bytes of a run that never stopped.
 
 use std::path::Path;
 
@@ -24,6 +30,7 @@ use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, json};
 
+use super::checkpoint::{self, Checkpoints, Due};
 use super::sim::{
     CHECK_EVERY, DEFAULT_DT, DYNAMIC_KEYS, DYNAMIC_KNOBS, DynamicRun, Dynamics, MAX_HOLD_STEPS,
     MassModel, Sim, StepRow, fail, note_attraction, switched_off, write_rows,
@@ -54,6 +61,11 @@ pub struct SettleParams {
     pub dynamics: Dynamics,
     /// The container [x, y, z] in µm (open at the top).
     pub box_um: [f64; 3],
+    /// Steps between two checkpoints in the run folder, ≥ 0 (0: none on a schedule; default: one every 10
+    /// minutes of wall time for a packing the budget estimates above 10 minutes, else none). SIGTERM and
+    /// SIGINT write one whatever it says (see the guide, "Checkpoints").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checkpoint_every_steps: Option<i64>,
 }
 
 impl SettleParams {
@@ -88,7 +100,7 @@ impl Method for Settle {
 
     fn keys(&self) -> Vec<&'static str> {
         let mut k = DYNAMIC_KEYS.to_vec();
-        k.push("box_um");
+        k.extend(["box_um", "checkpoint_every_steps"]);
         k
     }
 
@@ -117,6 +129,16 @@ impl Method for Settle {
                 "pack.method = \"settle\" pours a bed whose box (and centre) is known only once it has settled: a grain ([interface] shape = \"sphere\") needs pack.method = \"rsa\", \"compaction\" or \"file\"",
             ));
         }
+        if let Some(n) = p.checkpoint_every_steps
+            && n < 0
+        {
+            return Err(l.value_error(
+                "pack.checkpoint_every_steps",
+                format!(
+                    "must be ≥ 0 (steps between two checkpoints; 0: none on a schedule), got {n}"
+                ),
+            ));
+        }
         if p.box_um.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
             return Err(l.value_error(
                 "pack.box_um",
@@ -130,18 +152,33 @@ impl Method for Settle {
         let p = SettleParams::read(table, l)?;
         let diameters = l.psd()?.sample(l.mix()?.particles);
         let mut rows = Vec::new();
-        let run = settle(
+        let every = p.checkpoint_every_steps.map(|n| n.max(0) as u64);
+        let (mut checkpoints, state) = Checkpoints::open(out, l, "settle", every)?;
+        let resume = state
+            .map(|b| {
+                checkpoint::decode::<Saved<Sim, Vec<StepRow>>>(&out.join(checkpoint::FILE), &b)
+            })
+            .transpose()?;
+        let run = settle_checkpointed(
             &diameters,
             p.box_um,
             l.seed(),
             &p.dynamics,
             l.scene.cement.density_g_cm3,
             &mut rows,
+            Some(&mut checkpoints),
+            resume,
         );
         write_rows(&out.join("compaction.csv"), &rows)?;
+        if !matches!(run, Err(Error::Interrupted { .. })) {
+            // Finished or failed: nothing to resume.
+            checkpoints.remove()?;
+        }
         let run = run.map_err(|e| note_attraction(&p.dynamics, e))?;
         let mut results = Map::new();
         results.insert("dynamics".into(), run.manifest);
+        results.insert("resumed_from_step".into(), json!(checkpoints.resumed_from));
+        results.insert("checkpoints".into(), checkpoints.to_json());
         Ok(Packed {
             packing: run.packing,
             results,
@@ -159,8 +196,50 @@ pub fn settle(
     density_g_cm3: f64,
     rows: &mut Vec<StepRow>,
 ) -> Result<DynamicRun> {
-    let started = std::time::Instant::now();
-    let start = dilute_start(diameters, b, seed)?;
+    settle_checkpointed(
+        diameters,
+        b,
+        seed,
+        settings,
+        density_g_cm3,
+        rows,
+        None,
+        None,
+    )
+}
+
+/// The state of a settling bed between two steps, as a checkpoint holds it ([`super::checkpoint`]): the
+/// simulation (rapier's world whole, gravity included, which the relaxation switches off), the rows of
+/// `compaction.csv`, the step, the simulated time and the step the bed came to rest. Written from
+/// references, read back owned. The pour draws no random numbers after its start, so no RNG.
+#[derive(Serialize, Deserialize)]
+struct Saved<S, W> {
+    sim: S,
+    rows: W,
+    /// Steps done.
+    step: u64,
+    /// Simulated time, s.
+    time: f64,
+    /// The step at which the bed came to rest (gravity off from then on).
+    rest: Option<u64>,
+    /// Wall time so far, s.
+    elapsed_s: f64,
+}
+
+/// [`settle`] with checkpoints written into `checkpoints` (see [`super::checkpoint`]), continuing from
+/// `resume` when given (the state of a checkpoint of the same scene).
+#[allow(clippy::too_many_arguments)]
+fn settle_checkpointed(
+    diameters: &[f64],
+    b: [f64; 3],
+    seed: u64,
+    settings: &Dynamics,
+    density_g_cm3: f64,
+    rows: &mut Vec<StepRow>,
+    mut checkpoints: Option<&mut Checkpoints>,
+    resume: Option<Saved<Sim, Vec<StepRow>>>,
+) -> Result<DynamicRun> {
+    let mut started = std::time::Instant::now();
     let lock = settings.friction == 0.0;
     let r_min = diameters.iter().cloned().fold(f64::INFINITY, f64::min) / 2.0;
     let d_max = diameters.iter().cloned().fold(0.0, f64::max);
@@ -172,31 +251,63 @@ pub fn settle(
             DEFAULT_DT
         }
     });
-    let mut sim = Sim::new("settle", &start.spheres, settings, dt, lock);
-    sim.stiffen_contacts(SETTLE_CONTACT_STIFFENING);
-    sim.set_friction(settings.friction);
-    sim.set_attraction(settings, density_g_cm3);
-    let middle = [0.5 * b[0], 0.5 * b[1], 0.5 * b[2]];
-    let span = middle;
-    for (axis, &edge) in b.iter().enumerate() {
-        for sign in [-1.0, 1.0] {
-            if axis == 2 && sign > 0.0 {
-                continue; // open top
-            }
-            let face = if sign < 0.0 { 0.0 } else { edge };
-            sim.add_wall(axis, sign, face, middle, span, false);
+    let (mut sim, mut step, mut time, mut rest) = match resume {
+        Some(mut s) => {
+            s.sim.restored("settle");
+            *rows = s.rows;
+            started = std::time::Instant::now()
+                .checked_sub(std::time::Duration::from_secs_f64(s.elapsed_s))
+                .unwrap_or(started);
+            (s.sim, s.step, s.time, s.rest)
         }
-    }
+        None => {
+            let start = dilute_start(diameters, b, seed)?;
+            let mut sim = Sim::new("settle", &start.spheres, settings, dt, lock);
+            sim.stiffen_contacts(SETTLE_CONTACT_STIFFENING);
+            sim.set_friction(settings.friction);
+            sim.set_attraction(settings, density_g_cm3);
+            let middle = [0.5 * b[0], 0.5 * b[1], 0.5 * b[2]];
+            let span = middle;
+            for (axis, &edge) in b.iter().enumerate() {
+                for sign in [-1.0, 1.0] {
+                    if axis == 2 && sign > 0.0 {
+                        continue; // open top
+                    }
+                    let face = if sign < 0.0 { 0.0 } else { edge };
+                    sim.add_wall(axis, sign, face, middle, span, false);
+                }
+            }
+            // The step at which the bed came to rest and gravity was switched off for the final
+            // relaxation: none yet.
+            (sim, 0u64, 0.0, None)
+        }
+    };
     let fall_time = if g > 0.0 {
         (2.0 * b[2] / g).sqrt()
     } else {
         0.0
     };
     let max_time = 20.0 * fall_time.max(1e3 * dt);
-    let (mut step, mut time) = (0u64, 0.0);
-    // The step at which the bed came to rest and gravity was switched off for the final relaxation.
-    let mut rest: Option<u64> = None;
     let final_diag = loop {
+        // The end of step `step`: the state a checkpoint holds.
+        if let Some(c) = checkpoints.as_deref_mut()
+            && let Some(due) = c.due(step)
+        {
+            c.write(
+                step,
+                &Saved {
+                    sim: &sim,
+                    rows: &*rows,
+                    step,
+                    time,
+                    rest,
+                    elapsed_s: started.elapsed().as_secs_f64(),
+                },
+            )?;
+            if due == Due::Stop {
+                return Err(c.stopped(step));
+            }
+        }
         step += 1;
         time += sim.dt;
         let state = sim.step(step, [0.0; 3], b, dt, 0.0)?;
@@ -268,6 +379,9 @@ pub fn settle(
             ));
         }
     };
+    if let Some(c) = checkpoints {
+        c.release();
+    }
     let packing = sim.packing([0.0; 3], b, [0.0; 3]);
     let top = bed_height(&packing);
     let (z0, z1) = (2.0 * d_max, top - 2.0 * d_max);
