@@ -454,7 +454,7 @@ pub struct BulkHalves {
     /// for the bias of a short correlated series. None when a half is no wider than ℓ (n_eff ≤ 1: its
     /// own rows cannot tell its noise).
     pub standard_error: Option<f64>,
-    /// The correlation length ℓ used, µm: [`BULK_CORRELATION_FACTOR`] × Σd⁴/Σd³.
+    /// The correlation length ℓ used, µm ([`bulk_correlation_lengths`]).
     pub correlation_length_um: f64,
     /// n_eff of the narrower half, width / ℓ.
     pub independent_samples: f64,
@@ -477,24 +477,24 @@ pub struct BulkHomogeneity {
 /// The quantities [`bulk_homogeneity`] compares, in order.
 pub const BULK_QUANTITIES: [&str; 2] = ["slab_volume_fraction", "surface_density"];
 
-/// ℓ / (Σd⁴/Σd³): the integrated correlation length of the bulk rows' V_V and S_V over the
-/// volume-weighted mean diameter. For spheres placed independently (a Boolean model) the integrated
-/// autocorrelation of thin-slab V_V along the axis is (5/6)·Σd⁶/Σd⁵ and that of section S_V is
-/// (3π²/32)·Σd⁴/Σd³ (the square of each sphere's integral over its squared profile); a dense packing's
-/// exclusion makes the covariance negative beyond about one mean diameter and halves that. Measured on
-/// PCA packings compacted to w/c 0.30 (the guide, "Is the bulk a bulk?"): 0.45–0.6 × Σd⁴/Σd³ from the
-/// autocorrelation of central-cube slabs (Geyer's initial positive sequence), and 0.5 from the scatter of
-/// inner − outer over replicates.
-pub const BULK_CORRELATION_FACTOR: f64 = 0.5;
-
-/// The correlation length ℓ of the bulk rows, µm: [`BULK_CORRELATION_FACTOR`] × Σd⁴/Σd³ of `diameters`
-/// (0 when there are none).
-pub fn bulk_correlation_length(diameters: impl Iterator<Item = f64>) -> f64 {
-    let (m3, m4) = diameters.fold((0.0, 0.0), |(a, b), d| (a + d.powi(3), b + d.powi(4)));
-    if m3 > 0.0 {
-        BULK_CORRELATION_FACTOR * m4 / m3
+/// The correlation lengths ℓ of the bulk rows' V_V and S_V, µm: the mean diameter weighted as each
+/// quantity weighs the particles, by volume for V_V (Σd⁴/Σd³) and by surface for S_V (the Sauter diameter
+/// Σd³/Σd²), over which neighbouring sections see the same particles ([0, 0] when there are none). For
+/// spheres placed independently (a Boolean model) the integrated autocorrelation of thin-slab V_V along
+/// the axis is (5/6)·Σd⁶/Σd⁵ and that of section S_V (3π²/32)·Σd⁴/Σd³ (each sphere's profile squared and
+/// integrated); a dense packing's exclusion makes the covariance negative beyond about a mean diameter
+/// and shortens both. Measured on PCA packings compacted to w/c 0.30 at 10⁵ particles (the guide, "Is the
+/// bulk a bulk?"): 14.0 and 9.6 µm from the autocorrelation of central-cube slabs (Geyer's initial
+/// positive sequence, biased low by the series' own mean), against Σd⁴/Σd³ = 18.9 and Σd³/Σd² = 10.8 µm;
+/// with these the standard errors match the scatter over replicates.
+pub fn bulk_correlation_lengths(diameters: impl Iterator<Item = f64>) -> [f64; 2] {
+    let (m2, m3, m4) = diameters.fold((0.0, 0.0, 0.0), |(a, b, c), d| {
+        (a + d * d, b + d.powi(3), c + d.powi(4))
+    });
+    if m2 > 0.0 {
+        [m4 / m3, m3 / m2]
     } else {
-        0.0
+        [0.0; 2]
     }
 }
 
@@ -525,8 +525,9 @@ pub fn difference_of_means(outer: &[f64], inner: &[f64], n_eff: [f64; 2]) -> (f6
 }
 
 /// [`BulkHomogeneity`] of `profile`, with `tolerance` the relative difference that counts (the ITZ
-/// tolerance) and `ell` the correlation length of the rows, µm ([`bulk_correlation_length`]).
-pub fn bulk_homogeneity(profile: &Profile, tolerance: f64, ell: f64) -> BulkHomogeneity {
+/// tolerance) and `ell` the correlation lengths of the rows for V_V and S_V, µm
+/// ([`bulk_correlation_lengths`]).
+pub fn bulk_homogeneity(profile: &Profile, tolerance: f64, ell: [f64; 2]) -> BulkHomogeneity {
     let from = profile.settings.bulk_from_um;
     let half = profile.frame.walls.half;
     let split = 0.5 * (from + half);
@@ -545,10 +546,10 @@ pub fn bulk_homogeneity(profile: &Profile, tolerance: f64, ell: f64) -> BulkHomo
             SectionRow::slab_volume_fraction,
             SectionRow::surface_density,
         ];
-        let n_eff = |w: f64| w / ell.max(f64::MIN_POSITIVE);
         let widths = [split - from, half - split];
         let mean_of = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-        for (name, f) in BULK_QUANTITIES.into_iter().zip(measures) {
+        for ((name, f), ell) in BULK_QUANTITIES.into_iter().zip(measures).zip(ell) {
+            let n_eff = |w: f64| w / ell.max(f64::MIN_POSITIVE);
             let o: Vec<f64> = outer.iter().filter_map(|r| f(r)).collect();
             let i: Vec<f64> = inner.iter().filter_map(|r| f(r)).collect();
             if o.len() < 2 || i.len() < 2 {
@@ -1439,13 +1440,13 @@ mod tests {
             ..settings(0.25, 0.125)
         };
         let uniform = analyse(&boolean(|_| 100), &s).unwrap();
-        let h = bulk_homogeneity(&uniform, 0.05, 2.0);
+        let h = bulk_homogeneity(&uniform, 0.05, [2.0; 2]);
         assert_eq!(h.verdict, "homogeneous", "{h:?}");
         assert!((h.split_um - 18.75).abs() < 1e-12);
         // Half the spheres in the outer half of the bulk (12.5 ≤ d < 18.75).
         let graded = boolean(|d| if (12.5..18.75).contains(&d) { 50 } else { 100 });
         let graded = analyse(&graded, &s).unwrap();
-        let h = bulk_homogeneity(&graded, 0.05, 2.0);
+        let h = bulk_homogeneity(&graded, 0.05, [2.0; 2]);
         assert_eq!(h.verdict, "not homogeneous", "{h:?}");
         let vv = &h.quantities[0];
         assert_eq!(vv.quantity, "slab_volume_fraction");
@@ -1456,7 +1457,7 @@ mod tests {
             ..settings(0.25, 0.125)
         };
         let p = analyse(&boolean(|_| 100), &thin).unwrap();
-        assert_eq!(bulk_homogeneity(&p, 0.05, 2.0).verdict, "too few rows");
+        assert_eq!(bulk_homogeneity(&p, 0.05, [2.0; 2]).verdict, "too few rows");
     }
 
     /// An AR(1) series x_k = a·x_{k−1} + e_k (unit innovations, stationary start) and the exact

@@ -15,8 +15,8 @@
 //! ([`crate::models::stereology::bulk_homogeneity`]): the bulk region split at the middle of
 //! [bulk_from_um, L/2], the slab V_V and S_V of its outer and inner halves, their difference against its
 //! standard error under a homogeneous bulk (each half's rows a correlated series worth width / ℓ
-//! independent samples, ℓ = 0.5 Σd⁴/Σd³ the rows' measured correlation length, the rows' variance
-//! corrected for the bias of a short correlated series), and the verdict `homogeneous` or `not
+//! independent samples, ℓ the mean diameter weighted by volume for V_V, Σd⁴/Σd³, and by surface for S_V,
+//! Σd³/Σd², the rows' variance corrected for the bias of a short correlated series), and the verdict `homogeneous` or `not
 //! homogeneous` (a difference beyond both `itz_tolerance` and two standard errors), `too narrow` (no half
 //! wider than ℓ) or `too few rows`. A bulk that is not one is also a
 //! warning on stderr: the normalised profiles divide by it. The same numbers per quantity are in

@@ -33,7 +33,7 @@ pub fn run(ctx: &mut RunContext, table: &SectionsTable) -> Result<Value> {
     )?;
     let peaks = profile.peaks(table.peak_smoothing_um);
     write_peaks(&out.join("itz_peaks.csv"), &peaks, table.peak_smoothing_um)?;
-    let ell = stereology::bulk_correlation_length(packing.spheres.iter().map(|s| 2.0 * s.radius));
+    let ell = stereology::bulk_correlation_lengths(packing.spheres.iter().map(|s| 2.0 * s.radius));
     let homogeneity = bulk_homogeneity(&profile, table.itz_tolerance, ell);
     write_homogeneity(&out.join("bulk_homogeneity.csv"), &homogeneity)?;
     let mut files = vec![
