@@ -319,13 +319,16 @@ fn sections_without_a_table_run_with_the_defaults() {
     assert!(out.join("profile.csv").exists());
 }
 
-/// The bulk of PCC at w/c 0.2 (10,000 particles, sections every 0.25 µm) is a bulk with the affine remap
-/// and not one with the walls alone, which sweep the fines out of the centre. Two 10,000-particle
+/// The bulk of PCC at w/c 0.2 (10,000 particles, sections every 0.25 µm) is a bulk with the affine remap;
+/// the walls alone sweep the fines out of the centre, and the inner half's S_V falls by more than the
+/// tolerance, beyond one standard error. In this box (the walls 2 d_max apart, each half of the bulk
+/// 1.7 correlation lengths wide for S_V and 1.1 for V_V) that is short of the two standard errors that
+/// flag a bulk: a box this small cannot tell (the guide, "Is the bulk a bulk?"). Two 10,000-particle
 /// compactions: 34 s in a release build, since the remap became a velocity field.
 #[test]
-fn the_walls_alone_leave_a_bulk_that_is_not_one() {
+fn the_walls_alone_leave_a_gradient_that_the_remap_does_not() {
     let dir = tempfile::tempdir().unwrap();
-    for (affine, verdict) in [("true", "homogeneous"), ("false", "not homogeneous")] {
+    for affine in ["true", "false"] {
         let out = dir.path().join(affine);
         let o = spacepack(&[
             "-q",
@@ -343,10 +346,15 @@ fn the_walls_alone_leave_a_bulk_that_is_not_one() {
             serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap())
                 .unwrap();
         let h = &m["results"]["sections"]["bulk_homogeneity"];
-        assert_eq!(h["verdict"], verdict, "affine = {affine}: {h}");
-        assert_eq!(
-            stderr(&o).contains("not homogeneous"),
-            verdict == "not homogeneous"
-        );
+        assert_eq!(h["verdict"], "homogeneous", "affine = {affine}: {h}");
+        assert!(!stderr(&o).contains("not homogeneous"));
+        let sv = &h["quantities"][1];
+        assert_eq!(sv["quantity"], "surface_density");
+        let rel = sv["relative_difference"].as_f64().unwrap();
+        let diff = sv["inner"].as_f64().unwrap() - sv["outer"].as_f64().unwrap();
+        let se = sv["standard_error"].as_f64().unwrap();
+        if affine == "false" {
+            assert!(rel < -0.05 && diff.abs() > se, "{h}");
+        }
     }
 }
