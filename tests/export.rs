@@ -361,3 +361,93 @@ fn bad_input_names_the_file_and_what_is_wrong_and_exits_2() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("--vcctl-phase"), "{}", stderr(&o));
 }
+
+/// The unit cube of unit equivalent-volume diameter (edge (π/6)^(1/3), volume π/6, centroid at the
+/// origin) as `shapes.json` writes it, and its edge e (in equivalent diameters; a grain of radius r has
+/// the edge 2r·e).
+fn cube_library() -> (String, f64) {
+    let h = 0.5 * (std::f64::consts::PI / 6.0).cbrt();
+    let mut vertices = Vec::new();
+    for x in [-h, h] {
+        for y in [-h, h] {
+            for z in [-h, h] {
+                vertices.push(format!("[{x:?},{y:?},{z:?}]"));
+            }
+        }
+    }
+    // Vertex k has x = bit 2, y = bit 1, z = bit 0; faces counter-clockwise seen from outside.
+    let faces = "[[0,1,3,2],[4,6,7,5],[0,4,5,1],[2,3,7,6],[0,2,6,4],[1,5,7,3]]";
+    (
+        format!(
+            "{{\"shapes\":[\n{{\"id\":0,\"vertices\":[{}],\"faces\":{faces}}}\n]}}\n",
+            vertices.join(",")
+        ),
+        2.0 * h,
+    )
+}
+
+#[test]
+fn a_packing_of_grains_reads_back_through_method_file_and_is_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().join("grains");
+    std::fs::create_dir(&folder).unwrap();
+    let (library, edge) = cube_library();
+    std::fs::write(folder.join("shapes.json"), &library).unwrap();
+    // Two cubes of r = 1 µm (edge 2e = 1.612 µm) side by side, the second turned 90° about z (a symmetry)
+    // and pressed 0.004 µm into the first; a third small one turned 45° about z, its corner 0.002 µm
+    // (0.004 r) past the wall x = 0. Box 0–10 µm.
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    let (c, s) = (
+        std::f64::consts::FRAC_PI_8.cos(),
+        std::f64::consts::FRAC_PI_8.sin(),
+    );
+    let x2 = 5.0 + 2.0 * edge - 0.004;
+    let x3 = 0.5 * edge * std::f64::consts::SQRT_2 - 0.002;
+    let csv = format!(
+        "id,x,y,z,r,shape,qw,qx,qy,qz\n0,5.0,5.0,5.0,1.0,0,1.0,0.0,0.0,0.0\n\
+         1,{x2:?},5.0,5.0,1.0,0,{h:?},0.0,0.0,{h:?}\n2,{x3:?},2.0,2.0,0.5,0,{c:?},0.0,0.0,{s:?}\n"
+    );
+    std::fs::write(folder.join("packing.csv"), &csv).unwrap();
+    let scene_path = dir.path().join("grains.toml");
+    std::fs::write(
+        &scene_path,
+        "name = \"grains\"\n[cement]\npsd = \"mono\"\nd_um = 2.0\n[pack]\nmethod = \"file\"\n\
+         file = \"grains/packing.csv\"\nbox_min_um = [0, 0, 0]\nbox_max_um = [10, 10, 10]\n",
+    )
+    .unwrap();
+    let scene_s = scene_path.display().to_string();
+    let out = run(dir.path(), "out", &["pack", &scene_s]);
+    // The same bytes, the library beside them, and the grains' checks in packing.json.
+    assert_eq!(read(&out.join("packing.csv")), csv);
+    assert_eq!(read(&out.join("shapes.json")), library);
+    let meta: serde_json::Value = serde_json::from_str(&read(&out.join("packing.json"))).unwrap();
+    assert_eq!(meta["shapes_file"], "shapes.json");
+    assert_eq!(meta["shape_count"], 1);
+    let overlap = meta["max_overlap_rel"].as_f64().unwrap();
+    assert!((overlap - 0.004).abs() < 1e-5, "{overlap}");
+    let wall = meta["max_wall_penetration_rel"].as_f64().unwrap();
+    assert!((wall - 0.004).abs() < 1e-12, "{wall}");
+    let vtu = read(&out.join("packing.vtu"));
+    assert!(vtu.contains(r#"NumberOfPoints="24" NumberOfCells="3""#), "{vtu}");
+    // Read again from the output folder (box and library from the files beside the CSV): the same bytes.
+    let again = dir.path().join("again.toml");
+    std::fs::write(
+        &again,
+        "name = \"grains\"\n[cement]\npsd = \"mono\"\nd_um = 2.0\n[pack]\nmethod = \"file\"\nfile = \"out/packing.csv\"\n",
+    )
+    .unwrap();
+    let second = run(dir.path(), "second", &["pack", &again.display().to_string()]);
+    for f in ["packing.csv", "shapes.json", "packing.vtu", "packing.json"] {
+        assert_eq!(read(&second.join(f)), read(&out.join(f)), "{f}");
+    }
+    // A library whose shape is not closed is refused, naming the file and the shape (exit 2).
+    std::fs::write(
+        folder.join("shapes.json"),
+        library.replace("[0,1,3,2]", "[2,3,1,0]"),
+    )
+    .unwrap();
+    let o = spacepack(&["-q", "pack", &scene_s, "--out", &dir.path().join("bad").display().to_string()]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("shapes.json") && e.contains("shape id 0"), "{e}");
+}

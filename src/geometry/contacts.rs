@@ -11,11 +11,29 @@
 //! Pairs are found with the cell grid of [`crate::geometry::grid`], so the cost is linear in N, or, in the
 //! step checks of a dynamic run, taken from rapier's broad phase ([`diagnose_pairs`]); the distances are
 //! computed from the positions in both cases.
+//!
+//! **Grains** (a packing with [`crate::geometry::packing::Grains`]): the overlap of a pair is the
+//! penetration depth of the two convex polyhedra (the length of the shortest translation that separates
+//! them), from parry's exact convex–convex contact query (`parry3d::query::contact`, GJK and EPA, single
+//! precision: the grains are built about their own centres and the pair's offset is formed in f64, so the
+//! error is ~10⁻⁶ of the grain size whatever the box), relative to the smaller equivalent-volume radius; a
+//! pair is a contact when parry's distance is within `tolerance_rel` of the smaller equivalent radius.
+//! Candidate pairs come from the grains' bounding spheres, radius 2r·max|v| about the centroid, in the
+//! same cell grid. Wall penetration is the farthest any world vertex lies outside the box, relative to the
+//! grain's equivalent radius (a convex polyhedron's farthest point past a plane is a vertex). The
+//! corrected volume fraction of grains subtracts the exact volume common to every penetrating pair and
+//! the exact volume of every grain outside the box, V(A ∩ B) = ⅓ ∮ x·n dA over the boundary of A ∩ B (the
+//! divergence theorem), which is made of A's faces clipped by B's face planes and B's clipped by A's
+//! (Sutherland–Hodgman; a face of B in the plane of a face of A, same side out, is counted once); the
+//! volume outside is V(A) − V(A ∩ box). Triple overlaps are neglected, as for spheres.
 
+use glamx::DVec3;
+use parry3d::math::Pose;
+use parry3d::shape::ConvexPolyhedron;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::grid::CellGrid;
-use crate::geometry::packing::{Packing, Sphere};
+use crate::geometry::packing::{Grains, Packing, Sphere};
 
 /// Gap (relative to the smaller radius) under which two spheres count as touching in the reports.
 pub const CONTACT_TOLERANCE_REL: f64 = 0.01;
@@ -43,9 +61,198 @@ pub struct Diagnostics {
 
 /// Computes the diagnostics of a packing; `tolerance_rel` is the contact gap relative to the smaller radius.
 pub fn diagnose(packing: &Packing, tolerance_rel: f64) -> Diagnostics {
-    diagnose_pairs(packing, tolerance_rel, |visit| {
-        near_pairs(packing, tolerance_rel, visit)
-    })
+    match &packing.grains {
+        None => diagnose_pairs(packing, tolerance_rel, |visit| {
+            near_pairs(packing, tolerance_rel, visit)
+        }),
+        Some(g) => {
+            let bounds = bounding_spheres(packing, g);
+            diagnose_pairs(packing, tolerance_rel, |visit| {
+                let r_min = packing
+                    .spheres
+                    .iter()
+                    .map(|s| s.radius)
+                    .fold(f64::INFINITY, f64::min);
+                let r_max = packing.spheres.iter().map(|s| s.radius).fold(0.0, f64::max);
+                pairs_within_gap(
+                    &bounds,
+                    packing.box_min,
+                    packing.box_max,
+                    tolerance_rel.max(0.0) * r_max,
+                    2.0 * r_min,
+                    visit,
+                )
+            })
+        }
+    }
+}
+
+/// The bounding sphere of every grain: its centroid, and radius 2r·max|v| over the body-frame vertices v.
+fn bounding_spheres(packing: &Packing, grains: &Grains) -> Vec<Sphere> {
+    let reach: Vec<f64> = grains
+        .shapes
+        .iter()
+        .map(|p| {
+            p.vertices
+                .iter()
+                .map(|&v| DVec3::from_array(v).length())
+                .fold(0.0, f64::max)
+        })
+        .collect();
+    packing
+        .spheres
+        .iter()
+        .zip(&grains.poses)
+        .map(|(s, p)| Sphere {
+            radius: 2.0 * s.radius * reach[p.shape as usize],
+            ..*s
+        })
+        .collect()
+}
+
+/// A grain in the world: its vertices about its centroid, 2r·R(q)·v (µm, f64), its faces (the shape's),
+/// and parry's convex polyhedron of the vertices (f32).
+struct Body<'a> {
+    offsets: Vec<[f64; 3]>,
+    faces: &'a [Vec<u32>],
+    hull: ConvexPolyhedron,
+}
+
+/// A convex polyhedron as its face polygons (counter-clockwise seen from outside) and face planes
+/// n·x = d (n the unit outward normal), about some origin (µm).
+struct Solid {
+    faces: Vec<Vec<DVec3>>,
+    planes: Vec<(DVec3, f64)>,
+}
+
+impl Solid {
+    /// The solid of `points` (µm, about the origin) with `faces` (indices into them).
+    fn new(points: &[DVec3], faces: &[Vec<u32>]) -> Solid {
+        let faces: Vec<Vec<DVec3>> = faces
+            .iter()
+            .map(|f| f.iter().map(|&k| points[k as usize]).collect())
+            .collect();
+        let planes = faces
+            .iter()
+            .map(|f| {
+                let n = area_vector(f).normalize();
+                (n, n.dot(f[0]))
+            })
+            .collect();
+        Solid { faces, planes }
+    }
+
+    /// The box `lo`–`hi` (µm) about `origin`.
+    fn cuboid(lo: [f64; 3], hi: [f64; 3], origin: DVec3) -> Solid {
+        let points: Vec<DVec3> = (0..8)
+            .map(|k| {
+                let pick = |axis: usize, bit: usize| if k >> bit & 1 == 1 { hi[axis] } else { lo[axis] };
+                DVec3::new(pick(0, 2), pick(1, 1), pick(2, 0)) - origin
+            })
+            .collect();
+        // Vertex k has x from bit 2, y from bit 1, z from bit 0; faces counter-clockwise from outside.
+        let faces = [
+            [0, 1, 3, 2],
+            [4, 6, 7, 5],
+            [0, 4, 5, 1],
+            [2, 3, 7, 6],
+            [0, 2, 6, 4],
+            [1, 5, 7, 3],
+        ]
+        .map(|f| f.to_vec());
+        Solid::new(&points, &faces)
+    }
+}
+
+/// ½ Σ pᵢ × pᵢ₊₁: the polygon's area times its normal (right-hand rule).
+fn area_vector(polygon: &[DVec3]) -> DVec3 {
+    let m = polygon.len();
+    0.5 * (0..m).fold(DVec3::ZERO, |a, i| a + polygon[i].cross(polygon[(i + 1) % m]))
+}
+
+/// The part of the convex `polygon` on the inner side (n·x ≤ d) of every plane (Sutherland–Hodgman).
+fn clip(polygon: &[DVec3], planes: &[(DVec3, f64)]) -> Vec<DVec3> {
+    let mut poly = polygon.to_vec();
+    for &(n, d) in planes {
+        if poly.is_empty() {
+            break;
+        }
+        let mut kept = Vec::with_capacity(poly.len() + 1);
+        for i in 0..poly.len() {
+            let (a, b) = (poly[i], poly[(i + 1) % poly.len()]);
+            let (da, db) = (n.dot(a) - d, n.dot(b) - d);
+            if da <= 0.0 {
+                kept.push(a);
+            }
+            if (da < 0.0 && db > 0.0) || (da > 0.0 && db < 0.0) {
+                kept.push(a + (b - a) * (da / (da - db)));
+            }
+        }
+        poly = kept;
+    }
+    poly
+}
+
+/// The volume of A ∩ B (µm³) by the divergence theorem (see the module doc).
+fn intersection_volume(a: &Solid, b: &Solid) -> f64 {
+    let cone = |polygon: Vec<DVec3>| {
+        if polygon.len() < 3 {
+            0.0
+        } else {
+            polygon[0].dot(area_vector(&polygon)) / 3.0
+        }
+    };
+    let same = |p: &(DVec3, f64), q: &(DVec3, f64)| {
+        (p.0 - q.0).length() < 1e-9 && (p.1 - q.1).abs() < 1e-9 * (1.0 + p.1.abs())
+    };
+    let mut v = 0.0;
+    for face in &a.faces {
+        v += cone(clip(face, &b.planes));
+    }
+    for (face, plane) in b.faces.iter().zip(&b.planes) {
+        if !a.planes.iter().any(|q| same(q, plane)) {
+            v += cone(clip(face, &a.planes));
+        }
+    }
+    v
+}
+
+fn bodies<'a>(packing: &Packing, grains: &'a Grains) -> Vec<Body<'a>> {
+    packing
+        .spheres
+        .iter()
+        .zip(&grains.poses)
+        .map(|(s, p)| {
+            let shape = &grains.shapes[p.shape as usize];
+            let offsets = shape.world_vertices([0.0; 3], s.radius, p.q);
+            let points: Vec<parry3d::math::Vector> = offsets
+                .iter()
+                .map(|&o| DVec3::from_array(o).as_vec3())
+                .collect();
+            let hull = ConvexPolyhedron::from_convex_hull(&points)
+                .expect("a grain of a checked library is a solid convex polyhedron");
+            Body {
+                offsets,
+                faces: &shape.faces,
+                hull,
+            }
+        })
+        .collect()
+}
+
+/// The signed distance of grains `a` and `b` (µm; negative: minus the penetration depth) when it is at
+/// most `prediction` µm, from parry's contact query on the grains about `a`'s centre.
+fn grain_distance(a: (&Sphere, &Body), b: (&Sphere, &Body), prediction: f64) -> Option<f64> {
+    let offset = DVec3::from_array(b.0.center) - DVec3::from_array(a.0.center);
+    parry3d::query::contact(
+        &Pose::IDENTITY,
+        &a.1.hull,
+        &Pose::from_translation(offset.as_vec3()),
+        &b.1.hull,
+        prediction as f32,
+    )
+    .expect("parry supports convex–convex contacts")
+    .map(|c| c.dist as f64)
 }
 
 /// [`diagnose`] over the candidate pairs that `pairs` passes to its visitor (i, j, centre distance),
@@ -65,6 +272,9 @@ pub fn diagnose_pairs(
     };
     if n == 0 {
         return d;
+    }
+    if let Some(g) = &packing.grains {
+        return diagnose_grains(packing, g, tolerance_rel, d, pairs);
     }
     let mut lens_volume = 0.0;
     let mut overlap_sum = 0.0;
@@ -104,6 +314,81 @@ pub fn diagnose_pairs(
     d.coordination = 2.0 * d.contacts as f64 / n as f64;
     d.volume_fraction_corrected =
         (packing.solid_volume() - lens_volume - cap_volume) / packing.box_volume();
+    d
+}
+
+/// [`diagnose_pairs`] of a packing of grains (see the module doc): `d` holds the nominal volume fraction.
+fn diagnose_grains(
+    packing: &Packing,
+    grains: &Grains,
+    tolerance_rel: f64,
+    mut d: Diagnostics,
+    pairs: impl FnOnce(&mut dyn FnMut(usize, usize, f64)),
+) -> Diagnostics {
+    let spheres = &packing.spheres;
+    let bodies = bodies(packing, grains);
+    // A grain's solid about the point `origin` (µm).
+    let solid = |i: usize, origin: DVec3| {
+        let c = DVec3::from_array(spheres[i].center) - origin;
+        let points: Vec<DVec3> = bodies[i]
+            .offsets
+            .iter()
+            .map(|&o| c + DVec3::from_array(o))
+            .collect();
+        Solid::new(&points, bodies[i].faces)
+    };
+    let mut overlap_sum = 0.0;
+    let mut common_volume = 0.0;
+    pairs(&mut |i, j, _| {
+        let small = spheres[i].radius.min(spheres[j].radius);
+        let tolerance = tolerance_rel.max(0.0) * small;
+        let Some(dist) = grain_distance(
+            (&spheres[i], &bodies[i]),
+            (&spheres[j], &bodies[j]),
+            tolerance,
+        ) else {
+            return;
+        };
+        if dist <= tolerance {
+            d.contacts += 1;
+        }
+        if dist < 0.0 {
+            let rel = -dist / small;
+            d.overlapping_pairs += 1;
+            overlap_sum += rel;
+            d.max_overlap_rel = d.max_overlap_rel.max(rel);
+            let origin = DVec3::from_array(spheres[i].center);
+            common_volume += intersection_volume(&solid(i, origin), &solid(j, origin));
+        }
+    });
+    let mut outside_volume = 0.0;
+    for (i, (s, b)) in spheres.iter().zip(&bodies).enumerate() {
+        let mut out = false;
+        for o in &b.offsets {
+            for k in 0..3 {
+                let p = s.center[k] + o[k];
+                let depth = (packing.box_min[k] - p).max(p - packing.box_max[k]);
+                if depth > 0.0 {
+                    out = true;
+                    d.max_wall_penetration_rel = d.max_wall_penetration_rel.max(depth / s.radius);
+                }
+            }
+        }
+        if out {
+            let origin = DVec3::from_array(s.center);
+            let inside = intersection_volume(
+                &solid(i, origin),
+                &Solid::cuboid(packing.box_min, packing.box_max, origin),
+            );
+            outside_volume += s.volume() - inside;
+        }
+    }
+    if d.overlapping_pairs > 0 {
+        d.mean_overlap_rel = overlap_sum / d.overlapping_pairs as f64;
+    }
+    d.coordination = 2.0 * d.contacts as f64 / spheres.len() as f64;
+    d.volume_fraction_corrected =
+        (packing.solid_volume() - common_volume - outside_volume) / packing.box_volume();
     d
 }
 
@@ -339,5 +624,135 @@ mod tests {
         p.spheres[0].center[2] = 0.5;
         let d = diagnose(&p, 0.0);
         assert!((d.max_wall_penetration_rel - 0.5).abs() < 1e-12);
+    }
+
+    /// The normalised cube (volume π/6: edge e = (π/6)^(1/3) diameters) and e.
+    fn unit_cube() -> (crate::geometry::polyhedron::Polyhedron, f64) {
+        let mut points = Vec::new();
+        for x in [-1.0, 1.0] {
+            for y in [-1.0, 1.0] {
+                for z in [-1.0, 1.0] {
+                    points.push([x, y, z]);
+                }
+            }
+        }
+        let cube = crate::geometry::polyhedron::Polyhedron::hull(&points)
+            .unwrap()
+            .normalised();
+        (cube, (std::f64::consts::PI / 6.0).cbrt())
+    }
+
+    /// Cubes (one shape) at `centres` with radii `radii` and orientations `qs`, in the box 0–20 µm.
+    fn cubes(centres: &[[f64; 3]], radii: &[f64], qs: &[[f64; 4]]) -> Packing {
+        use crate::geometry::packing::{Grains, Pose};
+        Packing {
+            box_min: [0.0; 3],
+            box_max: [20.0; 3],
+            spheres: centres
+                .iter()
+                .zip(radii)
+                .enumerate()
+                .map(|(i, (&center, &radius))| Sphere {
+                    id: i as u64,
+                    center,
+                    radius,
+                })
+                .collect(),
+            grains: Some(Grains {
+                shapes: vec![unit_cube().0],
+                poses: qs.iter().map(|&q| Pose { shape: 0, q }).collect(),
+            }),
+        }
+    }
+
+    const IDENTITY: [f64; 4] = [1.0, 0.0, 0.0, 0.0];
+
+    #[test]
+    fn two_cubes_face_to_face_penetrate_by_their_offset() {
+        // Cube A (r = 1: half-edge e µm) and cube B (r = 0.5: half-edge e/2), faces parallel, centres
+        // 1.5 e − δ apart along x: the penetration depth is δ, reported relative to the smaller r = 0.5.
+        // B is turned 90° about x (a cube's symmetry) to exercise the rotation.
+        let (_, e) = unit_cube();
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        for delta in [0.002, 0.03, 0.2] {
+            let p = cubes(
+                &[[10.0, 10.0, 10.0], [10.0 + 1.5 * e - delta, 10.2, 9.9]],
+                &[1.0, 0.5],
+                &[IDENTITY, [h, h, 0.0, 0.0]],
+            );
+            let d = diagnose(&p, 0.01);
+            assert_eq!((d.overlapping_pairs, d.contacts), (1, 1), "δ = {delta}");
+            assert!(
+                (d.max_overlap_rel - delta / 0.5).abs() < 1e-5,
+                "δ = {delta}: {}",
+                d.max_overlap_rel
+            );
+            assert_eq!(d.mean_overlap_rel, d.max_overlap_rel);
+            assert_eq!(d.coordination, 1.0);
+            assert_eq!(d.max_wall_penetration_rel, 0.0);
+            // B's face (e × e) lies inside A's: the common volume is δ e².
+            let expected = (p.solid_volume() - delta * e * e) / 8000.0;
+            assert!(
+                (d.volume_fraction_corrected - expected).abs() < 1e-15,
+                "δ = {delta}: {} against {expected}",
+                d.volume_fraction_corrected
+            );
+        }
+    }
+
+    #[test]
+    fn a_tilted_cube_reaches_a_wall_with_its_corner() {
+        // A cube of half-edge e (r = 1) turned by θ about y: its corners reach e (cos θ + sin θ) along x
+        // from the centre. With the centre that much less p from the wall x = 0, the corner pokes p out.
+        let (_, e) = unit_cube();
+        let theta = 30f64.to_radians();
+        let q = [(theta / 2.0).cos(), 0.0, (theta / 2.0).sin(), 0.0];
+        let reach = e * (theta.cos() + theta.sin());
+        for poke in [0.0, 0.004, 0.05] {
+            let p = cubes(&[[reach - poke, 10.0, 10.0]], &[1.0], &[q]);
+            let d = diagnose(&p, 0.01);
+            assert!(
+                (d.max_wall_penetration_rel - poke).abs() < 1e-12,
+                "poke {poke}: {}",
+                d.max_wall_penetration_rel
+            );
+            // Outside the wall: a prism of length 2e (the edge along y) over the right triangle of
+            // height p at the corner, whose legs make θ and 90° − θ with the wall normal: area
+            // ½ p² (tan θ + cot θ) = p² / sin 2θ.
+            let outside = 2.0 * e * poke * poke / (2.0 * theta).sin();
+            let expected = (p.solid_volume() - outside) / 8000.0;
+            assert!(
+                (d.volume_fraction_corrected - expected).abs() < 1e-15,
+                "poke {poke}: {} against {expected}",
+                d.volume_fraction_corrected
+            );
+        }
+    }
+
+    #[test]
+    fn cubes_whose_bounding_spheres_overlap_but_not_the_cubes() {
+        // Two cubes of half-edge e, faces parallel, gap g: their bounding spheres (radius e√3) overlap
+        // deeply. No penetration; a contact only when the gap is within 0.01 of the radius.
+        let (_, e) = unit_cube();
+        for (gap, contacts) in [(0.05, 0), (0.005, 1)] {
+            let p = cubes(
+                &[[10.0, 10.0, 10.0], [10.0 + 2.0 * e + gap, 10.3, 9.8]],
+                &[1.0, 1.0],
+                &[IDENTITY, IDENTITY],
+            );
+            let d = diagnose(&p, 0.01);
+            assert_eq!((d.overlapping_pairs, d.contacts), (0, contacts), "gap {gap}");
+            assert_eq!(d.max_overlap_rel, 0.0);
+        }
+        // Edge to edge along the xy diagonal, 0.1 µm apart: centres 2√2 s apart, within the bounding
+        // spheres' 2√3 e.
+        let s = e + 0.1 / (2.0 * 2f64.sqrt());
+        let p = cubes(
+            &[[10.0, 10.0, 10.0], [10.0 + 2.0 * s, 10.0 + 2.0 * s, 10.0]],
+            &[1.0, 1.0],
+            &[IDENTITY, IDENTITY],
+        );
+        let d = diagnose(&p, 0.01);
+        assert_eq!((d.overlapping_pairs, d.contacts), (0, 0));
     }
 }

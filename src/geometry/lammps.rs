@@ -23,6 +23,14 @@
 //! the last type); numbers in Rust's shortest round-trip form, so reading the dump back gives the same bits.
 //! OVITO maps the columns to its Particle Identifier, Particle Type, Position and Radius properties.
 //!
+//! A packing of grains gets the columns `id type x y z radius quatw quati quatj quatk shapex shapey shapez
+//! shape`: (x, y, z) the centroid and `radius` the equivalent-volume radius (µm); `quatw quati quatj quatk`
+//! the unit quaternion (w, x, y, z) that rotates the body frame into the world, which OVITO reads as the
+//! Orientation property; `shapex shapey shapez` the grain's half-extents along its body axes (µm: 2r times
+//! the largest |v_x|, |v_y|, |v_z| over the body-frame vertices), OVITO's Aspherical Shape, so that OVITO
+//! shows each grain as an oriented box or ellipsoid of its size; `shape` the index into `shapes.json` (a
+//! user property in OVITO). The reader ignores these columns (a dump reads back as spheres).
+//!
 //! Read ([`read_dump`]): the last snapshot of the file; columns found by name on the `ITEM: ATOMS` line
 //! (extra columns ignored): the centre from `x y z`, else unwrapped `xu yu zu`, else scaled `xs ys zs`
 //! (x = xlo + xs·(xhi − xlo)); the size from `radius`, else `diameter`; `id` optional (spacepack id =
@@ -56,11 +64,39 @@ pub fn write_dump(path: &Path, packing: &Packing, fractions_um: &[f64]) -> Resul
         for k in 0..3 {
             writeln!(w, "{:?} {:?}", packing.box_min[k], packing.box_max[k])?;
         }
-        writeln!(w, "ITEM: ATOMS id type x y z radius")?;
-        for s in &packing.spheres {
+        match &packing.grains {
+            None => writeln!(w, "ITEM: ATOMS id type x y z radius")?,
+            Some(_) => writeln!(
+                w,
+                "ITEM: ATOMS id type x y z radius quatw quati quatj quatk shapex shapey shapez shape"
+            )?,
+        }
+        // The half-extents of each body-frame shape along x, y, z.
+        let half: Vec<[f64; 3]> = packing.grains.as_ref().map_or_else(Vec::new, |g| {
+            g.shapes
+                .iter()
+                .map(|p| {
+                    p.vertices.iter().fold([0.0f64; 3], |a, v| {
+                        [0, 1, 2].map(|k| a[k].max(v[k].abs()))
+                    })
+                })
+                .collect()
+        });
+        for (i, s) in packing.spheres.iter().enumerate() {
             let [x, y, z] = s.center;
             let t = atom_type(2.0 * s.radius, fractions_um);
-            writeln!(w, "{} {t} {x:?} {y:?} {z:?} {:?}", s.id + 1, s.radius)?;
+            write!(w, "{} {t} {x:?} {y:?} {z:?} {:?}", s.id + 1, s.radius)?;
+            if let Some(g) = &packing.grains {
+                let p = g.poses[i];
+                let [qw, qx, qy, qz] = p.q;
+                let [a, b, c] = half[p.shape as usize].map(|h| 2.0 * s.radius * h);
+                write!(
+                    w,
+                    " {qw:?} {qx:?} {qy:?} {qz:?} {a:?} {b:?} {c:?} {}",
+                    p.shape
+                )?;
+            }
+            writeln!(w)?;
         }
         Ok(())
     })
@@ -337,6 +373,41 @@ mod tests {
         let p = sample();
         write_dump(&path, &p, &[0.5, 8.0]).unwrap();
         assert_eq!(read_dump(&path).unwrap(), p);
+    }
+
+    #[test]
+    fn a_dump_of_grains_has_the_orientations_ovito_reads() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("g.dump");
+        let p = crate::geometry::packing::sample_grains();
+        write_dump(&path, &p, &[0.5, 8.0]).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(
+            lines[8],
+            "ITEM: ATOMS id type x y z radius quatw quati quatj quatk shapex shapey shapez shape"
+        );
+        // Atom 8 (id 7): the cube of radius π, unturned; its half-extents are π times the edge
+        // (π/6)^(1/3) of the unit cube, along every axis.
+        let row: Vec<&str> = lines[10].split(' ').collect();
+        assert_eq!(
+            &row[..10],
+            &["8", "1", "5.0", "6.000000000000001", "3.5", "3.141592653589793", "1.0", "0.0", "0.0", "0.0"]
+        );
+        let edge = (std::f64::consts::PI / 6.0).cbrt();
+        for h in &row[10..13] {
+            let h: f64 = h.parse().unwrap();
+            assert!((h - std::f64::consts::PI * edge).abs() < 1e-12, "{h}");
+        }
+        assert_eq!(row[13], "0");
+        // Atom 1: shape 1 (the 2 : 1.5 : 1 box) with its quaternion, bit for bit.
+        let g = p.grains.as_ref().unwrap();
+        let [qw, qx, qy, qz] = g.poses[0].q;
+        assert!(lines[9].contains(&format!(" {qw:?} {qx:?} {qy:?} {qz:?} ")));
+        assert!(lines[9].ends_with(" 1"));
+        // Read back: the equivalent spheres.
+        let back = read_dump(&path).unwrap();
+        assert_eq!((back.spheres, back.grains), (p.spheres, None));
     }
 
     fn read_text(text: &str) -> Result<Packing> {

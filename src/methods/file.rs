@@ -8,6 +8,12 @@
 //! scene states it. `pack.length_unit_um` (default 1) converts the file's lengths to µm. N and φ come from the file, so the scene has no `[mix]`; the paste's water is the box
 //! volume the particles leave, w/c = (1 − φ)/φ · ρw/ρc. Around a grain (`[interface] shape = "sphere"`) the
 //! grain sits at the centre of the file's box, which must keep 3 d_max from it, and no sphere may reach into it.
+//!
+//! A CSV with the columns `shape,qw,qx,qy,qz` is a packing of convex grains, read with its shape library
+//! (`shapes.json` beside it, or the file its `packing.json` names; checks in
+//! [`crate::geometry::packing`]); `length_unit_um` scales the centres and equivalent radii, the library
+//! being in units of the equivalent-volume diameter. Around a grain it is the equivalent spheres that are
+//! checked against it, not the grains' vertices (a vertex beyond its equivalent sphere is not tested).
 
 use std::path::{Path, PathBuf};
 

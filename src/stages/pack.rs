@@ -1,7 +1,8 @@
 //! The packing stage, `[pack]`: make the packing by the scene's method ([`crate::methods`]), check it,
 //! write it. Without a `[pack]` table the method is "rsa".
 //!
-//! Outputs (µm): `packing.csv`, `packing.json`, `packing.vtu` (see [`crate::geometry::packing`]); for the
+//! Outputs (µm): `packing.csv`, `packing.json`, `packing.vtu`, and for a packing of grains `shapes.json`
+//! (see [`crate::geometry::packing`]); for the
 //! methods that sample `[mix]`, `psd.csv` (columns `d_um`, `target_passing`, `sampled_passing`: cumulative
 //! mass fraction passing each size); and each method's own files (`rsa_attempts.csv`, `compaction.csv`).
 //!
@@ -111,6 +112,7 @@ impl Stage for PackStage {
             "packing.csv",
             "packing.json",
             "packing.vtu",
+            "shapes.json",
             "psd.csv",
             "rsa_attempts.csv",
             "compaction.csv",
@@ -278,19 +280,29 @@ impl Stage for PackStage {
         if let Value::Object(r) = &mut results {
             r.extend(extra);
         }
-        tracing::info!(
-            "packed {} spheres: φ = {:.4}, max overlap {:.2e} of the smaller radius",
-            packing.spheres.len(),
-            diagnostics.volume_fraction,
-            diagnostics.max_overlap_rel
-        );
+        if packing.grains.is_some() {
+            tracing::info!(
+                "packed {} grains: φ = {:.4}, max penetration {:.2e} of the smaller equivalent radius, a vertex at most {:.2e} of its equivalent radius outside the box",
+                packing.spheres.len(),
+                diagnostics.volume_fraction,
+                diagnostics.max_overlap_rel,
+                diagnostics.max_wall_penetration_rel
+            );
+        } else {
+            tracing::info!(
+                "packed {} spheres: φ = {:.4}, max overlap {:.2e} of the smaller radius",
+                packing.spheres.len(),
+                diagnostics.volume_fraction,
+                diagnostics.max_overlap_rel
+            );
+        }
         ctx.packing = Some(packing);
         Ok(results)
     }
 }
 
-/// Writes packing.csv, packing.json and packing.vtu into `out`; `water_cement` is None for a packing
-/// without water (an aggregate bed).
+/// Writes packing.csv, packing.json and packing.vtu into `out` (and shapes.json for a packing of grains);
+/// `water_cement` is None for a packing without water (an aggregate bed).
 pub fn write_packing(
     out: &Path,
     packing: &Packing,
@@ -312,7 +324,15 @@ pub fn write_packing(
         method: method.to_string(),
         density_g_cm3: Some(density),
         water_cement,
+        shapes_file: packing
+            .grains
+            .as_ref()
+            .map(|_| packing::SHAPES_FILE.to_string()),
+        shape_count: packing.grains.as_ref().map(|g| g.shapes.len()),
     };
+    if let Some(g) = &packing.grains {
+        packing::write_shapes(&out.join(packing::SHAPES_FILE), &g.shapes)?;
+    }
     packing::write_csv(&out.join("packing.csv"), packing)?;
     packing::write_meta(&out.join("packing.json"), &meta)?;
     packing::write_vtu(&out.join("packing.vtu"), packing)
