@@ -411,7 +411,7 @@ fn a_packing_of_grains_reads_back_through_method_file_and_is_checked() {
     let scene_path = dir.path().join("grains.toml");
     std::fs::write(
         &scene_path,
-        "name = \"grains\"\n[cement]\npsd = \"mono\"\nd_um = 2.0\n[pack]\nmethod = \"file\"\n\
+        "name = \"grains\"\nseed = 1\n[cement]\npsd = \"mono\"\nd_um = 2.0\n[pack]\nmethod = \"file\"\n\
          file = \"grains/packing.csv\"\nbox_min_um = [0, 0, 0]\nbox_max_um = [10, 10, 10]\n",
     )
     .unwrap();
@@ -428,15 +428,22 @@ fn a_packing_of_grains_reads_back_through_method_file_and_is_checked() {
     let wall = meta["max_wall_penetration_rel"].as_f64().unwrap();
     assert!((wall - 0.004).abs() < 1e-12, "{wall}");
     let vtu = read(&out.join("packing.vtu"));
-    assert!(vtu.contains(r#"NumberOfPoints="24" NumberOfCells="3""#), "{vtu}");
+    assert!(
+        vtu.contains(r#"NumberOfPoints="24" NumberOfCells="3""#),
+        "{vtu}"
+    );
     // Read again from the output folder (box and library from the files beside the CSV): the same bytes.
     let again = dir.path().join("again.toml");
     std::fs::write(
         &again,
-        "name = \"grains\"\n[cement]\npsd = \"mono\"\nd_um = 2.0\n[pack]\nmethod = \"file\"\nfile = \"out/packing.csv\"\n",
+        "name = \"grains\"\nseed = 1\n[cement]\npsd = \"mono\"\nd_um = 2.0\n[pack]\nmethod = \"file\"\nfile = \"out/packing.csv\"\n",
     )
     .unwrap();
-    let second = run(dir.path(), "second", &["pack", &again.display().to_string()]);
+    let second = run(
+        dir.path(),
+        "second",
+        &["pack", &again.display().to_string()],
+    );
     for f in ["packing.csv", "shapes.json", "packing.vtu", "packing.json"] {
         assert_eq!(read(&second.join(f)), read(&out.join(f)), "{f}");
     }
@@ -446,7 +453,13 @@ fn a_packing_of_grains_reads_back_through_method_file_and_is_checked() {
         library.replace("[0,1,3,2]", "[2,3,1,0]"),
     )
     .unwrap();
-    let o = spacepack(&["-q", "pack", &scene_s, "--out", &dir.path().join("bad").display().to_string()]);
+    let o = spacepack(&[
+        "-q",
+        "pack",
+        &scene_s,
+        "--out",
+        &dir.path().join("bad").display().to_string(),
+    ]);
     let e = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{e}");
     assert!(e.contains("shapes.json") && e.contains("shape id 0"), "{e}");

@@ -146,7 +146,13 @@ impl Solid {
     fn cuboid(lo: [f64; 3], hi: [f64; 3], origin: DVec3) -> Solid {
         let points: Vec<DVec3> = (0..8)
             .map(|k| {
-                let pick = |axis: usize, bit: usize| if k >> bit & 1 == 1 { hi[axis] } else { lo[axis] };
+                let pick = |axis: usize, bit: usize| {
+                    if k >> bit & 1 == 1 {
+                        hi[axis]
+                    } else {
+                        lo[axis]
+                    }
+                };
                 DVec3::new(pick(0, 2), pick(1, 1), pick(2, 0)) - origin
             })
             .collect();
@@ -167,7 +173,9 @@ impl Solid {
 /// ½ Σ pᵢ × pᵢ₊₁: the polygon's area times its normal (right-hand rule).
 fn area_vector(polygon: &[DVec3]) -> DVec3 {
     let m = polygon.len();
-    0.5 * (0..m).fold(DVec3::ZERO, |a, i| a + polygon[i].cross(polygon[(i + 1) % m]))
+    0.5 * (0..m).fold(DVec3::ZERO, |a, i| {
+        a + polygon[i].cross(polygon[(i + 1) % m])
+    })
 }
 
 /// The part of the convex `polygon` on the inner side (n·x ≤ d) of every plane (Sutherland–Hodgman).
@@ -365,8 +373,8 @@ fn diagnose_grains(
     for (i, (s, b)) in spheres.iter().zip(&bodies).enumerate() {
         let mut out = false;
         for o in &b.offsets {
-            for k in 0..3 {
-                let p = s.center[k] + o[k];
+            for (k, (c, o)) in s.center.iter().zip(o).enumerate() {
+                let p = c + o;
                 let depth = (packing.box_min[k] - p).max(p - packing.box_max[k]);
                 if depth > 0.0 {
                     out = true;
@@ -741,7 +749,11 @@ mod tests {
                 &[IDENTITY, IDENTITY],
             );
             let d = diagnose(&p, 0.01);
-            assert_eq!((d.overlapping_pairs, d.contacts), (0, contacts), "gap {gap}");
+            assert_eq!(
+                (d.overlapping_pairs, d.contacts),
+                (0, contacts),
+                "gap {gap}"
+            );
             assert_eq!(d.max_overlap_rel, 0.0);
         }
         // Edge to edge along the xy diagonal, 0.1 µm apart: centres 2√2 s apart, within the bounding

@@ -76,9 +76,9 @@ pub fn write_dump(path: &Path, packing: &Packing, fractions_um: &[f64]) -> Resul
             g.shapes
                 .iter()
                 .map(|p| {
-                    p.vertices.iter().fold([0.0f64; 3], |a, v| {
-                        [0, 1, 2].map(|k| a[k].max(v[k].abs()))
-                    })
+                    p.vertices
+                        .iter()
+                        .fold([0.0f64; 3], |a, v| [0, 1, 2].map(|k| a[k].max(v[k].abs())))
                 })
                 .collect()
         });
@@ -392,7 +392,18 @@ mod tests {
         let row: Vec<&str> = lines[10].split(' ').collect();
         assert_eq!(
             &row[..10],
-            &["8", "1", "5.0", "6.000000000000001", "3.5", "3.141592653589793", "1.0", "0.0", "0.0", "0.0"]
+            &[
+                "8",
+                "1",
+                "5.0",
+                "6.000000000000001",
+                "3.5",
+                "3.141592653589793",
+                "1.0",
+                "0.0",
+                "0.0",
+                "0.0"
+            ]
         );
         let edge = (std::f64::consts::PI / 6.0).cbrt();
         for h in &row[10..13] {

@@ -484,7 +484,10 @@ fn write_vtu_grains(path: &Path, packing: &Packing, grains: &Grains) -> Result<(
             writeln!(w, "{}", s.id)?;
         }
         writeln!(w, "</DataArray>")?;
-        writeln!(w, r#"<DataArray type="UInt32" Name="shape" format="ascii">"#)?;
+        writeln!(
+            w,
+            r#"<DataArray type="UInt32" Name="shape" format="ascii">"#
+        )?;
         for p in &grains.poses {
             writeln!(w, "{}", p.shape)?;
         }
@@ -517,17 +520,17 @@ fn write_vtu_grains(path: &Path, packing: &Packing, grains: &Grains) -> Result<(
             w,
             r#"<DataArray type="Int64" Name="connectivity" format="ascii">"#
         )?;
-        for i in 0..n {
+        for (i, &start) in starts.iter().enumerate() {
             let m = shape_of(i).vertices.len();
-            writeln!(w, "{}", line(&mut (starts[i]..starts[i] + m)))?;
+            writeln!(w, "{}", line(&mut (start..start + m)))?;
         }
         writeln!(w, "</DataArray>")?;
         writeln!(
             w,
             r#"<DataArray type="Int64" Name="offsets" format="ascii">"#
         )?;
-        for i in 0..n {
-            writeln!(w, "{}", starts[i] + shape_of(i).vertices.len())?;
+        for (i, &start) in starts.iter().enumerate() {
+            writeln!(w, "{}", start + shape_of(i).vertices.len())?;
         }
         writeln!(w, "</DataArray>")?;
         writeln!(w, r#"<DataArray type="UInt8" Name="types" format="ascii">"#)?;
@@ -538,12 +541,12 @@ fn write_vtu_grains(path: &Path, packing: &Packing, grains: &Grains) -> Result<(
         writeln!(w, r#"<DataArray type="Int64" Name="faces" format="ascii">"#)?;
         let mut stream_end = Vec::with_capacity(n);
         let mut length = 0;
-        for i in 0..n {
+        for (i, &start) in starts.iter().enumerate() {
             let faces = &shape_of(i).faces;
             let mut stream = vec![faces.len()];
             for f in faces {
                 stream.push(f.len());
-                stream.extend(f.iter().map(|&k| starts[i] + k as usize));
+                stream.extend(f.iter().map(|&k| start + k as usize));
             }
             length += stream.len();
             stream_end.push(length);
@@ -728,7 +731,7 @@ pub fn check_grain_walls(
 pub fn check_quaternion(q: [f64; 4]) -> Result<[f64; 4], String> {
     let norm = q.iter().map(|c| c * c).sum::<f64>().sqrt();
     let off = (norm - 1.0).abs();
-    if !(off <= QUATERNION_TOLERANCE) {
+    if off.is_nan() || off > QUATERNION_TOLERANCE {
         let [w, x, y, z] = q;
         return Err(format!(
             "the quaternion (qw, qx, qy, qz) = ({w}, {x}, {y}, {z}) has norm {norm}: an orientation is a unit \
@@ -1036,10 +1039,18 @@ mod tests {
         let p = sample_grains();
         let csv = write_grains(dir.path(), &p);
         let text = std::fs::read_to_string(&csv).unwrap();
-        assert!(text.starts_with("id,x,y,z,r,shape,qw,qx,qy,qz\n0,"), "{text}");
-        assert!(text.contains("\n7,5.0,6.000000000000001,3.5,3.141592653589793,0,1.0,0.0,0.0,0.0\n"));
+        assert!(
+            text.starts_with("id,x,y,z,r,shape,qw,qx,qy,qz\n0,"),
+            "{text}"
+        );
+        assert!(
+            text.contains("\n7,5.0,6.000000000000001,3.5,3.141592653589793,0,1.0,0.0,0.0,0.0\n")
+        );
         let shapes = std::fs::read_to_string(dir.path().join(SHAPES_FILE)).unwrap();
-        assert!(shapes.starts_with("{\"shapes\":[\n{\"id\":0,\"vertices\":[["), "{shapes}");
+        assert!(
+            shapes.starts_with("{\"shapes\":[\n{\"id\":0,\"vertices\":[["),
+            "{shapes}"
+        );
         assert_eq!(shapes.lines().count(), 4);
         assert_eq!(read_packing(&csv, None).unwrap(), p);
         // Without packing.json (the box from the caller) the library is shapes.json beside the CSV.
@@ -1128,7 +1139,10 @@ mod tests {
             "{idx}"
         );
         let neg = grain_error(|c, _| set_line(c, 3, "7,5,6,3.5,1,-1,1,0,0,0"));
-        assert!(neg.contains("line 3") && neg.contains("column shape"), "{neg}");
+        assert!(
+            neg.contains("line 3") && neg.contains("column shape"),
+            "{neg}"
+        );
         let nan = grain_error(|c, _| set_line(c, 4, "9,7.5,9,4,0.1,0,NaN,0,0,0"));
         assert!(nan.contains("line 4") && nan.contains("column qw"), "{nan}");
         // The unit cube (edge 0.806 of the diameter) with r = 1 at 0.9 µm from the wall x = 0: its
@@ -1189,7 +1203,10 @@ mod tests {
                 v[0] += 0.01;
             }
         });
-        assert!(moved.contains("shape id 1") && moved.contains("centroid"), "{moved}");
+        assert!(
+            moved.contains("shape id 1") && moved.contains("centroid"),
+            "{moved}"
+        );
         let id = second(&|e| e.id = 5);
         assert!(id.contains("has id 5"), "{id}");
         let json = grain_error(|_, s| *s = "{\"shape\":[]}".into());
@@ -1207,13 +1224,18 @@ mod tests {
             let tag = format!(r#"Name="{name}" format="ascii">"#);
             let body = text.split(&tag).nth(1).unwrap();
             let body = &body[..body.find("</DataArray>").unwrap()];
-            body.split_whitespace().map(|t| t.parse().unwrap()).collect()
+            body.split_whitespace()
+                .map(|t| t.parse().unwrap())
+                .collect()
         };
         // Three boxes of 8 vertices and 6 quadrilateral faces each.
         assert!(text.contains(r#"NumberOfPoints="24" NumberOfCells="3""#));
         assert_eq!(array("types"), vec![42.0; 3]);
         assert_eq!(array("offsets"), vec![8.0, 16.0, 24.0]);
-        assert_eq!(array("connectivity"), (0..24).map(f64::from).collect::<Vec<_>>());
+        assert_eq!(
+            array("connectivity"),
+            (0..24).map(f64::from).collect::<Vec<_>>()
+        );
         assert_eq!(array("faceoffsets"), vec![31.0, 62.0, 93.0]);
         assert_eq!(array("shape"), vec![1.0, 0.0, 1.0]);
         assert_eq!(array("id"), vec![0.0, 7.0, 9.0]);
@@ -1229,7 +1251,10 @@ mod tests {
         let g = p.grains.as_ref().unwrap();
         let s = &p.spheres[1];
         let expected = g.shapes[0].world_vertices(s.center, s.radius, g.poses[1].q);
-        let body = text.split(r#"NumberOfComponents="3" format="ascii">"#).nth(1).unwrap();
+        let body = text
+            .split(r#"NumberOfComponents="3" format="ascii">"#)
+            .nth(1)
+            .unwrap();
         let first = body.lines().nth(9).unwrap();
         let [x, y, z] = expected[0];
         assert_eq!(first, format!("{x:?} {y:?} {z:?}"));
