@@ -472,29 +472,87 @@ pub struct Backbone {
     pub coordination: f64,
 }
 
-/// The [`Backbone`] of `packing`.
+/// The [`Backbone`] of `packing`. For grains the contacts are parry's distances within the tolerance of
+/// the smaller equivalent radius, and a wall is a contact when the grain's nearest vertex is within the
+/// tolerance of its equivalent radius from it.
 pub fn backbone(packing: &Packing, tolerance_rel: f64, min_contacts: usize) -> Backbone {
     let spheres = &packing.spheres;
     let n = spheres.len();
     let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); n];
-    near_pairs(packing, tolerance_rel, |i, j, dist| {
-        let (a, b) = (&spheres[i], &spheres[j]);
-        if dist - a.radius - b.radius <= tolerance_rel * a.radius.min(b.radius) {
-            neighbours[i].push(j as u32);
-            neighbours[j].push(i as u32);
+    let mut link = |i: usize, j: usize| {
+        neighbours[i].push(j as u32);
+        neighbours[j].push(i as u32);
+    };
+    // Each grain's smallest gap to each of the six walls (µm; the sphere's for spheres).
+    let wall_gaps: Vec<[f64; 6]> = match &packing.grains {
+        None => {
+            near_pairs(packing, tolerance_rel, |i, j, dist| {
+                let (a, b) = (&spheres[i], &spheres[j]);
+                if dist - a.radius - b.radius <= tolerance_rel * a.radius.min(b.radius) {
+                    link(i, j);
+                }
+            });
+            spheres
+                .iter()
+                .map(|s| {
+                    let k = |k: usize| {
+                        [
+                            s.center[k] - s.radius - packing.box_min[k],
+                            packing.box_max[k] - s.center[k] - s.radius,
+                        ]
+                    };
+                    let ([a, b], [c, d], [e, f]) = (k(0), k(1), k(2));
+                    [a, b, c, d, e, f]
+                })
+                .collect()
         }
-    });
+        Some(g) => {
+            let bodies = bodies(packing, g);
+            let bounds = bounding_spheres(packing, g);
+            let (r_min, r_max) = spheres.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), s| {
+                (lo.min(s.radius), hi.max(s.radius))
+            });
+            pairs_within_gap(
+                &bounds,
+                packing.box_min,
+                packing.box_max,
+                tolerance_rel.max(0.0) * r_max,
+                2.0 * r_min,
+                |i, j, _| {
+                    let tolerance = tolerance_rel * spheres[i].radius.min(spheres[j].radius);
+                    let dist = grain_distance(
+                        (&spheres[i], &bodies[i]),
+                        (&spheres[j], &bodies[j]),
+                        tolerance,
+                    );
+                    if dist.is_some_and(|d| d <= tolerance) {
+                        link(i, j);
+                    }
+                },
+            );
+            spheres
+                .iter()
+                .zip(&bodies)
+                .map(|(s, b)| {
+                    let mut gaps = [f64::INFINITY; 6];
+                    for o in &b.offsets {
+                        for k in 0..3 {
+                            let p = s.center[k] + o[k];
+                            gaps[2 * k] = gaps[2 * k].min(p - packing.box_min[k]);
+                            gaps[2 * k + 1] = gaps[2 * k + 1].min(packing.box_max[k] - p);
+                        }
+                    }
+                    gaps
+                })
+                .collect()
+        }
+    };
     let walls: Vec<usize> = spheres
         .iter()
-        .map(|s| {
-            (0..3)
-                .flat_map(|k| {
-                    [
-                        s.center[k] - s.radius - packing.box_min[k],
-                        packing.box_max[k] - s.center[k] - s.radius,
-                    ]
-                })
-                .filter(|&gap| gap <= tolerance_rel * s.radius)
+        .zip(&wall_gaps)
+        .map(|(s, gaps)| {
+            gaps.iter()
+                .filter(|&&gap| gap <= tolerance_rel * s.radius)
                 .count()
         })
         .collect();
@@ -766,5 +824,36 @@ mod tests {
         );
         let d = diagnose(&p, 0.01);
         assert_eq!((d.overlapping_pairs, d.contacts), (0, 0));
+    }
+
+    #[test]
+    fn the_backbone_of_cubes_counts_their_faces_and_vertices() {
+        // Cube A (half-edge e) in the corner of the box, on three walls; cube B beside it along x, on the
+        // walls y = 0 and z = 0, with a face gap g. At g = 0.005 (within 0.01 r) they touch: A has 4
+        // contacts, B 3; at g = 0.05 they do not (their equivalent spheres, r = 1 > e, would still
+        // overlap): A has 3, B 2.
+        let (_, e) = unit_cube();
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        for (gap, coordination) in [(0.005, 3.5), (0.05, 2.5)] {
+            let p = cubes(
+                &[[e, e, e], [3.0 * e + gap, e, e]],
+                &[1.0, 1.0],
+                &[IDENTITY, [h, 0.0, 0.0, h]],
+            );
+            let b = backbone(&p, 0.01, FRICTIONAL_RATTLER_BELOW);
+            assert_eq!(b.rattlers, 0, "gap {gap}");
+            assert!(
+                (b.coordination - coordination).abs() < 1e-12,
+                "gap {gap}: {b:?}"
+            );
+        }
+        // Frictionless (4 contacts needed): B rattles at g = 0.005, and then A.
+        let p = cubes(
+            &[[e, e, e], [3.0 * e + 0.005, e, e]],
+            &[1.0, 1.0],
+            &[IDENTITY, IDENTITY],
+        );
+        let b = backbone(&p, 0.01, RATTLER_BELOW);
+        assert_eq!((b.rattlers, b.coordination), (2, 0.0));
     }
 }
