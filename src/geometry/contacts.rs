@@ -14,22 +14,24 @@
 //!
 //! **Grains** (a packing with [`crate::geometry::packing::Grains`]): the overlap of a pair is the
 //! penetration depth of the two convex polyhedra (the length of the shortest translation that separates
-//! them), from parry's exact convex–convex contact query (`parry3d::query::contact`, GJK and EPA, single
-//! precision: the grains are built about their own centres and the pair's offset is formed in f64, so the
-//! error is ~10⁻⁶ of the grain size whatever the box), relative to the smaller equivalent-volume radius; a
-//! pair is a contact when parry's distance is within `tolerance_rel` of the smaller equivalent radius.
-//! Candidate pairs come from the grains' bounding spheres, radius 2r·max|v| about the centroid, in the
-//! same cell grid. Wall penetration is the farthest any world vertex lies outside the box, relative to the
-//! grain's equivalent radius (a convex polyhedron's farthest point past a plane is a vertex). The
-//! corrected volume fraction of grains subtracts the exact volume common to every penetrating pair and
-//! the exact volume of every grain outside the box, V(A ∩ B) = ⅓ ∮ x·n dA over the boundary of A ∩ B (the
-//! divergence theorem), which is made of A's faces clipped by B's face planes and B's clipped by A's
-//! (Sutherland–Hodgman; a face of B in the plane of a face of A, same side out, is counted once); the
+//! them), from parry's convex–convex contact (GJK and EPA, `contact_support_map_support_map`, on the
+//! support maps of the grains' vertices; single precision, but the grains are placed about their own
+//! centroids and the pair's offset is formed in f64, so the error is ~10⁻⁷ of the grain size whatever the
+//! box), relative to the smaller equivalent-volume radius; a pair is a contact when parry's distance is
+//! within `tolerance_rel` of the smaller equivalent radius. Candidate pairs come from the grains'
+//! bounding spheres, radius 2r·max|v| about the centroid, in the same cell grid. Wall penetration is the
+//! farthest any world vertex lies outside the box, relative to the grain's equivalent radius (a convex
+//! polyhedron's farthest point past a plane is a vertex). The corrected volume fraction of grains
+//! subtracts the exact volume common to every penetrating pair and the exact volume of every grain
+//! outside the box, V(A ∩ B) = ⅓ ∮ x·n dA over the boundary of A ∩ B (the divergence theorem), which is
+//! made of A's faces clipped by B's face planes and B's clipped by A's (Sutherland–Hodgman; a face of B
+//! in the plane of a face of A, same side out, is counted once); the
 //! volume outside is V(A) − V(A ∩ box). Triple overlaps are neglected, as for spheres.
 
 use glamx::DVec3;
 use parry3d::math::Pose;
-use parry3d::shape::ConvexPolyhedron;
+use parry3d::query::contact::contact_support_map_support_map;
+use parry3d::shape::SupportMap;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::grid::CellGrid;
@@ -74,13 +76,20 @@ pub fn diagnose(packing: &Packing, tolerance_rel: f64) -> Diagnostics {
                     .map(|s| s.radius)
                     .fold(f64::INFINITY, f64::min);
                 let r_max = packing.spheres.iter().map(|s| s.radius).fold(0.0, f64::max);
+                let gap = tolerance_rel.max(0.0) * r_max;
+                // The grid's candidates share a cell; only those whose bounding spheres come within
+                // the gap can touch.
                 pairs_within_gap(
                     &bounds,
                     packing.box_min,
                     packing.box_max,
-                    tolerance_rel.max(0.0) * r_max,
+                    gap,
                     2.0 * r_min,
-                    visit,
+                    |i, j, dist| {
+                        if dist <= bounds[i].radius + bounds[j].radius + gap {
+                            visit(i, j, dist)
+                        }
+                    },
                 )
             })
         }
@@ -110,40 +119,50 @@ fn bounding_spheres(packing: &Packing, grains: &Grains) -> Vec<Sphere> {
         .collect()
 }
 
-/// A grain in the world: its vertices about its centroid, 2r·R(q)·v (µm, f64), its faces (the shape's),
-/// and parry's convex polyhedron of the vertices (f32).
+/// A grain in the world, about its centroid: its vertices 2r·R(q)·v (µm; f64, and f32 for parry), its
+/// faces (the shape's) and their planes n·x = d (n the unit outward normal).
 struct Body<'a> {
-    offsets: Vec<[f64; 3]>,
+    offsets: Vec<DVec3>,
+    support: Vec<parry3d::math::Vector>,
     faces: &'a [Vec<u32>],
-    hull: ConvexPolyhedron,
-}
-
-/// A convex polyhedron as its face polygons (counter-clockwise seen from outside) and face planes
-/// n·x = d (n the unit outward normal), about some origin (µm).
-struct Solid {
-    faces: Vec<Vec<DVec3>>,
     planes: Vec<(DVec3, f64)>,
 }
 
-impl Solid {
-    /// The solid of `points` (µm, about the origin) with `faces` (indices into them).
-    fn new(points: &[DVec3], faces: &[Vec<u32>]) -> Solid {
-        let faces: Vec<Vec<DVec3>> = faces
+/// parry's support map of a grain: the vertex farthest along a direction (a convex polyhedron is the
+/// hull of its vertices, so GJK and EPA need nothing else).
+struct Support<'a>(&'a [parry3d::math::Vector]);
+
+impl SupportMap for Support<'_> {
+    fn local_support_point(&self, dir: parry3d::math::Vector) -> parry3d::math::Vector {
+        *self
+            .0
             .iter()
-            .map(|f| f.iter().map(|&k| points[k as usize]).collect())
-            .collect();
-        let planes = faces
-            .iter()
-            .map(|f| {
-                let n = area_vector(f).normalize();
-                (n, n.dot(f[0]))
-            })
-            .collect();
-        Solid { faces, planes }
+            .max_by(|a, b| a.dot(dir).total_cmp(&b.dot(dir)))
+            .expect("a grain has vertices")
+    }
+}
+
+/// A convex polyhedron about some origin (µm): its vertices, faces (indices, counter-clockwise seen from
+/// outside) and face planes.
+struct Solid<'a> {
+    points: Vec<DVec3>,
+    faces: &'a [Vec<u32>],
+    planes: Vec<(DVec3, f64)>,
+}
+
+impl<'a> Solid<'a> {
+    /// Grain `b` about the point `origin` (µm).
+    fn of(b: &'a Body, center: [f64; 3], origin: DVec3) -> Solid<'a> {
+        let c = DVec3::from_array(center) - origin;
+        Solid {
+            points: b.offsets.iter().map(|&o| c + o).collect(),
+            faces: b.faces,
+            planes: b.planes.iter().map(|&(n, d)| (n, d + n.dot(c))).collect(),
+        }
     }
 
     /// The box `lo`–`hi` (µm) about `origin`.
-    fn cuboid(lo: [f64; 3], hi: [f64; 3], origin: DVec3) -> Solid {
+    fn cuboid(lo: [f64; 3], hi: [f64; 3], origin: DVec3) -> Solid<'static> {
         let points: Vec<DVec3> = (0..8)
             .map(|k| {
                 let pick = |axis: usize, bit: usize| {
@@ -156,18 +175,38 @@ impl Solid {
                 DVec3::new(pick(0, 2), pick(1, 1), pick(2, 0)) - origin
             })
             .collect();
-        // Vertex k has x from bit 2, y from bit 1, z from bit 0; faces counter-clockwise from outside.
-        let faces = [
-            [0, 1, 3, 2],
-            [4, 6, 7, 5],
-            [0, 4, 5, 1],
-            [2, 3, 7, 6],
-            [0, 2, 6, 4],
-            [1, 5, 7, 3],
-        ]
-        .map(|f| f.to_vec());
-        Solid::new(&points, &faces)
+        let planes = faces_planes(&points, &BOX_FACES[..]);
+        Solid {
+            points,
+            faces: &BOX_FACES[..],
+            planes,
+        }
     }
+}
+
+/// The faces of a box whose vertex k has x from bit 2, y from bit 1, z from bit 0 of k, counter-clockwise
+/// seen from outside.
+static BOX_FACES: std::sync::LazyLock<[Vec<u32>; 6]> = std::sync::LazyLock::new(|| {
+    [
+        vec![0, 1, 3, 2],
+        vec![4, 6, 7, 5],
+        vec![0, 4, 5, 1],
+        vec![2, 3, 7, 6],
+        vec![0, 2, 6, 4],
+        vec![1, 5, 7, 3],
+    ]
+});
+
+/// The plane n·x = d of each face (n the unit outward normal).
+fn faces_planes(points: &[DVec3], faces: &[Vec<u32>]) -> Vec<(DVec3, f64)> {
+    faces
+        .iter()
+        .map(|f| {
+            let polygon: Vec<DVec3> = f.iter().map(|&k| points[k as usize]).collect();
+            let n = area_vector(&polygon).normalize();
+            (n, n.dot(polygon[0]))
+        })
+        .collect()
 }
 
 /// ½ Σ pᵢ × pᵢ₊₁: the polygon's area times its normal (right-hand rule).
@@ -178,9 +217,13 @@ fn area_vector(polygon: &[DVec3]) -> DVec3 {
     })
 }
 
+/// Points within this distance (µm, times 1 + |d|) of a plane count as on it in the clipping: a face in the
+/// plane of another solid's face is kept whole, whatever the rounding.
+const ON_PLANE: f64 = 1e-12;
+
 /// The part of the convex `polygon` on the inner side (n·x ≤ d) of every plane (Sutherland–Hodgman).
-fn clip(polygon: &[DVec3], planes: &[(DVec3, f64)]) -> Vec<DVec3> {
-    let mut poly = polygon.to_vec();
+fn clip(polygon: Vec<DVec3>, planes: &[(DVec3, f64)]) -> Vec<DVec3> {
+    let mut poly = polygon;
     for &(n, d) in planes {
         if poly.is_empty() {
             break;
@@ -188,11 +231,12 @@ fn clip(polygon: &[DVec3], planes: &[(DVec3, f64)]) -> Vec<DVec3> {
         let mut kept = Vec::with_capacity(poly.len() + 1);
         for i in 0..poly.len() {
             let (a, b) = (poly[i], poly[(i + 1) % poly.len()]);
+            let eps = ON_PLANE * (1.0 + d.abs());
             let (da, db) = (n.dot(a) - d, n.dot(b) - d);
-            if da <= 0.0 {
+            if da <= eps {
                 kept.push(a);
             }
-            if (da < 0.0 && db > 0.0) || (da > 0.0 && db < 0.0) {
+            if (da < -eps && db > eps) || (da > eps && db < -eps) {
                 kept.push(a + (b - a) * (da / (da - db)));
             }
         }
@@ -201,28 +245,48 @@ fn clip(polygon: &[DVec3], planes: &[(DVec3, f64)]) -> Vec<DVec3> {
     poly
 }
 
-/// The volume of A ∩ B (µm³) by the divergence theorem (see the module doc).
-fn intersection_volume(a: &Solid, b: &Solid) -> f64 {
-    let cone = |polygon: Vec<DVec3>| {
-        if polygon.len() < 3 {
-            0.0
-        } else {
-            polygon[0].dot(area_vector(&polygon)) / 3.0
-        }
-    };
+/// ⅓ ∮ x·n dA over the faces of `a` clipped by the planes of `b`: A's share of the boundary integral of
+/// A ∩ B. Only the planes of `b` that some vertex of `a` lies beyond can cut it; a face beyond one of them
+/// with all its vertices is skipped; a face in the plane of one of `skip`'s faces, same side out, is
+/// left to that face.
+fn clipped_cones(a: &Solid, b: &Solid, skip: Option<&Solid>) -> f64 {
+    let cutting: Vec<(DVec3, f64)> = b
+        .planes
+        .iter()
+        .copied()
+        .filter(|&(n, d)| {
+            a.points
+                .iter()
+                .any(|&p| n.dot(p) > d + ON_PLANE * (1.0 + d.abs()))
+        })
+        .collect();
     let same = |p: &(DVec3, f64), q: &(DVec3, f64)| {
         (p.0 - q.0).length() < 1e-9 && (p.1 - q.1).abs() < 1e-9 * (1.0 + p.1.abs())
     };
     let mut v = 0.0;
-    for face in &a.faces {
-        v += cone(clip(face, &b.planes));
-    }
-    for (face, plane) in b.faces.iter().zip(&b.planes) {
-        if !a.planes.iter().any(|q| same(q, plane)) {
-            v += cone(clip(face, &a.planes));
+    for (face, plane) in a.faces.iter().zip(&a.planes) {
+        let beyond = cutting.iter().any(|&(n, d)| {
+            face.iter()
+                .all(|&k| n.dot(a.points[k as usize]) > d + ON_PLANE * (1.0 + d.abs()))
+        });
+        if beyond {
+            continue;
         }
+        let polygon = clip(
+            face.iter().map(|&k| a.points[k as usize]).collect(),
+            &cutting,
+        );
+        if polygon.len() < 3 || skip.is_some_and(|s| s.planes.iter().any(|q| same(q, plane))) {
+            continue;
+        }
+        v += polygon[0].dot(area_vector(&polygon)) / 3.0;
     }
     v
+}
+
+/// The volume of A ∩ B (µm³) by the divergence theorem (see the module doc).
+fn intersection_volume(a: &Solid, b: &Solid) -> f64 {
+    clipped_cones(a, b, None) + clipped_cones(b, a, Some(a))
 }
 
 fn bodies<'a>(packing: &Packing, grains: &'a Grains) -> Vec<Body<'a>> {
@@ -232,40 +296,38 @@ fn bodies<'a>(packing: &Packing, grains: &'a Grains) -> Vec<Body<'a>> {
         .zip(&grains.poses)
         .map(|(s, p)| {
             let shape = &grains.shapes[p.shape as usize];
-            let offsets = shape.world_vertices([0.0; 3], s.radius, p.q);
-            let points: Vec<parry3d::math::Vector> = offsets
-                .iter()
-                .map(|&o| DVec3::from_array(o).as_vec3())
+            let offsets: Vec<DVec3> = shape
+                .world_vertices([0.0; 3], s.radius, p.q)
+                .into_iter()
+                .map(DVec3::from_array)
                 .collect();
-            let hull = ConvexPolyhedron::from_convex_hull(&points)
-                .expect("a grain of a checked library is a solid convex polyhedron");
             Body {
+                support: offsets.iter().map(|o| o.as_vec3()).collect(),
+                planes: faces_planes(&offsets, &shape.faces),
                 offsets,
                 faces: &shape.faces,
-                hull,
             }
         })
         .collect()
 }
 
 /// The signed distance of grains `a` and `b` (µm; negative: minus the penetration depth) when it is at
-/// most `prediction` µm, from parry's contact query on the grains about `a`'s centre.
+/// most `prediction` µm, from parry's GJK/EPA on the grains about `a`'s centre.
 fn grain_distance(a: (&Sphere, &Body), b: (&Sphere, &Body), prediction: f64) -> Option<f64> {
     let offset = DVec3::from_array(b.0.center) - DVec3::from_array(a.0.center);
-    parry3d::query::contact(
-        &Pose::IDENTITY,
-        &a.1.hull,
+    contact_support_map_support_map(
         &Pose::from_translation(offset.as_vec3()),
-        &b.1.hull,
+        &Support(&a.1.support),
+        &Support(&b.1.support),
         prediction as f32,
     )
-    .expect("parry supports convex–convex contacts")
     .map(|c| c.dist as f64)
 }
 
 /// [`diagnose`] over the candidate pairs that `pairs` passes to its visitor (i, j, centre distance),
 /// each unordered pair at most once: they must include every overlapping pair and every pair within the
-/// contact tolerance that is to be counted. A dynamic run's step checks take them from rapier's broad
+/// contact tolerance that is to be counted. For grains the centre distance is not used: each candidate
+/// pair's distance is parry's (see the module doc). A dynamic run's step checks take them from rapier's broad
 /// phase ([`crate::methods`]); the distances are the positions' either way.
 pub fn diagnose_pairs(
     packing: &Packing,
@@ -336,15 +398,7 @@ fn diagnose_grains(
     let spheres = &packing.spheres;
     let bodies = bodies(packing, grains);
     // A grain's solid about the point `origin` (µm).
-    let solid = |i: usize, origin: DVec3| {
-        let c = DVec3::from_array(spheres[i].center) - origin;
-        let points: Vec<DVec3> = bodies[i]
-            .offsets
-            .iter()
-            .map(|&o| c + DVec3::from_array(o))
-            .collect();
-        Solid::new(&points, bodies[i].faces)
-    };
+    let solid = |i: usize, origin: DVec3| Solid::of(&bodies[i], spheres[i].center, origin);
     let mut overlap_sum = 0.0;
     let mut common_volume = 0.0;
     pairs(&mut |i, j, _| {
@@ -373,7 +427,7 @@ fn diagnose_grains(
     for (i, (s, b)) in spheres.iter().zip(&bodies).enumerate() {
         let mut out = false;
         for o in &b.offsets {
-            for (k, (c, o)) in s.center.iter().zip(o).enumerate() {
+            for (k, (c, o)) in s.center.iter().zip(o.to_array()).enumerate() {
                 let p = c + o;
                 let depth = (packing.box_min[k] - p).max(p - packing.box_max[k]);
                 if depth > 0.0 {
@@ -512,13 +566,17 @@ pub fn backbone(packing: &Packing, tolerance_rel: f64, min_contacts: usize) -> B
             let (r_min, r_max) = spheres.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), s| {
                 (lo.min(s.radius), hi.max(s.radius))
             });
+            let gap = tolerance_rel.max(0.0) * r_max;
             pairs_within_gap(
                 &bounds,
                 packing.box_min,
                 packing.box_max,
-                tolerance_rel.max(0.0) * r_max,
+                gap,
                 2.0 * r_min,
-                |i, j, _| {
+                |i, j, dist| {
+                    if dist > bounds[i].radius + bounds[j].radius + gap {
+                        return;
+                    }
                     let tolerance = tolerance_rel * spheres[i].radius.min(spheres[j].radius);
                     let dist = grain_distance(
                         (&spheres[i], &bodies[i]),
