@@ -825,6 +825,42 @@ mod tests {
     }
 
     #[test]
+    fn a_cube_edge_pressed_into_a_face_penetrates_by_its_offset() {
+        // Cube B (r = 1) turned 45° about z presses its vertical edge δ into the face x = e of cube A:
+        // the penetration is δ, and the common volume a prism of length 2e (both cubes span z ± e, so
+        // their top and bottom faces lie in one plane) over the right isosceles triangle of height δ,
+        // area δ²: 2e δ².
+        let (_, e) = unit_cube();
+        let (c, s) = (
+            std::f64::consts::FRAC_PI_8.cos(),
+            std::f64::consts::FRAC_PI_8.sin(),
+        );
+        for delta in [0.003, 0.05] {
+            let p = cubes(
+                &[
+                    [10.0, 10.0, 10.0],
+                    [10.0 + e + e * 2f64.sqrt() - delta, 10.0, 10.0],
+                ],
+                &[1.0, 1.0],
+                &[IDENTITY, [c, 0.0, 0.0, s]],
+            );
+            let d = diagnose(&p, 0.01);
+            assert_eq!(d.overlapping_pairs, 1);
+            assert!(
+                (d.max_overlap_rel - delta).abs() < 1e-5,
+                "δ = {delta}: {}",
+                d.max_overlap_rel
+            );
+            let expected = (p.solid_volume() - 2.0 * e * delta * delta) / 8000.0;
+            assert!(
+                (d.volume_fraction_corrected - expected).abs() < 1e-15,
+                "δ = {delta}: {} against {expected}",
+                d.volume_fraction_corrected
+            );
+        }
+    }
+
+    #[test]
     fn a_tilted_cube_reaches_a_wall_with_its_corner() {
         // A cube of half-edge e (r = 1) turned by θ about y: its corners reach e (cos θ + sin θ) along x
         // from the centre. With the centre that much less p from the wall x = 0, the corner pokes p out.
