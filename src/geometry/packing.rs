@@ -21,10 +21,11 @@
 //!   ParaView's Glyph filter (sphere, scale by `radius`, scale factor 1) shows the spheres at their true
 //!   size. Grains: one VTK_POLYHEDRON (type 42) cell per grain over its world vertices, with the `faces`
 //!   and `faceoffsets` arrays of the VTK XML format (per cell: the face count, then each face's point
-//!   count and point ids; `faceoffsets` the end of each cell's stream). VTK 9.4 moved polyhedra in memory
-//!   to other arrays, but its XML writer still writes and its reader still reads this layout, which older
-//!   readers read too. The cell arrays are `id`, `radius` (equivalent, µm) and `shape`; ParaView draws
-//!   the grains as they are.
+//!   count and point ids; `faceoffsets` the end of each cell's stream). VTK 9.4 brought a newer layout
+//!   (`face_connectivity`, `face_offsets`, `polyhedron_to_faces`, `polyhedron_offsets`), which its writer
+//!   now writes; its reader still reads this older one, and the readers before 9.4 (ParaView before 5.13)
+//!   read only this one, so every ParaView opens the file. The cell arrays are `id`, `radius`
+//!   (equivalent, µm) and `shape`; ParaView draws the grains as they are.
 //!
 //! Reading ([`read_packing`]) accepts our own CSV and plain `x,y,z,r` CSV from other tools (columns found by
 //! name, extra columns ignored), takes the box from the JSON beside the CSV or from the caller, and rejects
