@@ -23,7 +23,7 @@
 //!   and `faceoffsets` arrays of the VTK XML format (per cell: the face count, then each face's point
 //!   count and point ids; `faceoffsets` the end of each cell's stream). VTK 9.4 brought a newer layout
 //!   (`face_connectivity`, `face_offsets`, `polyhedron_to_faces`, `polyhedron_offsets`), which its writer
-//!   now writes; its reader still reads this older one, and the readers before 9.4 (ParaView before 5.13)
+//!   now writes; its reader still reads this older one, and the readers of VTK before 9.4 (older ParaViews)
 //!   read only this one, so every ParaView opens the file. The cell arrays are `id`, `radius`
 //!   (equivalent, µm) and `shape`; ParaView draws the grains as they are.
 //!
