@@ -11,11 +11,31 @@
 //! Pairs are found with the cell grid of [`crate::geometry::grid`], so the cost is linear in N, or, in the
 //! step checks of a dynamic run, taken from rapier's broad phase ([`diagnose_pairs`]); the distances are
 //! computed from the positions in both cases.
+//!
+//! **Grains** (a packing with [`crate::geometry::packing::Grains`]): the overlap of a pair is the
+//! penetration depth of the two convex polyhedra (the length of the shortest translation that separates
+//! them), from parry's convex–convex contact (GJK and EPA, `contact_support_map_support_map`, on the
+//! support maps of the grains' vertices; single precision, but the grains are placed about their own
+//! centroids and the pair's offset is formed in f64, so the error is ~10⁻⁷ of the grain size whatever the
+//! box), relative to the smaller equivalent-volume radius; a pair is a contact when parry's distance is
+//! within `tolerance_rel` of the smaller equivalent radius. Candidate pairs come from the grains'
+//! bounding spheres, radius 2r·max|v| about the centroid, in the same cell grid. Wall penetration is the
+//! farthest any world vertex lies outside the box, relative to the grain's equivalent radius (a convex
+//! polyhedron's farthest point past a plane is a vertex). The corrected volume fraction of grains
+//! subtracts the exact volume common to every penetrating pair and the exact volume of every grain
+//! outside the box, V(A ∩ B) = ⅓ ∮ x·n dA over the boundary of A ∩ B (the divergence theorem), which is
+//! made of A's faces clipped by B's face planes and B's clipped by A's (Sutherland–Hodgman; a face of B
+//! in the plane of a face of A, same side out, is counted once); the
+//! volume outside is V(A) − V(A ∩ box). Triple overlaps are neglected, as for spheres.
 
+use glamx::DVec3;
+use parry3d::math::Pose;
+use parry3d::query::contact::contact_support_map_support_map;
+use parry3d::shape::SupportMap;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::grid::CellGrid;
-use crate::geometry::packing::{Packing, Sphere};
+use crate::geometry::packing::{Grains, Packing, Sphere};
 
 /// Gap (relative to the smaller radius) under which two spheres count as touching in the reports.
 pub const CONTACT_TOLERANCE_REL: f64 = 0.01;
@@ -43,14 +63,271 @@ pub struct Diagnostics {
 
 /// Computes the diagnostics of a packing; `tolerance_rel` is the contact gap relative to the smaller radius.
 pub fn diagnose(packing: &Packing, tolerance_rel: f64) -> Diagnostics {
-    diagnose_pairs(packing, tolerance_rel, |visit| {
-        near_pairs(packing, tolerance_rel, visit)
+    match &packing.grains {
+        None => diagnose_pairs(packing, tolerance_rel, |visit| {
+            near_pairs(packing, tolerance_rel, visit)
+        }),
+        Some(g) => {
+            let bounds = bounding_spheres(packing, g);
+            diagnose_pairs(packing, tolerance_rel, |visit| {
+                let r_min = packing
+                    .spheres
+                    .iter()
+                    .map(|s| s.radius)
+                    .fold(f64::INFINITY, f64::min);
+                let r_max = packing.spheres.iter().map(|s| s.radius).fold(0.0, f64::max);
+                let gap = tolerance_rel.max(0.0) * r_max;
+                // The grid's candidates share a cell; only those whose bounding spheres come within
+                // the gap can touch.
+                pairs_within_gap(
+                    &bounds,
+                    packing.box_min,
+                    packing.box_max,
+                    gap,
+                    2.0 * r_min,
+                    |i, j, dist| {
+                        if dist <= bounds[i].radius + bounds[j].radius + gap {
+                            visit(i, j, dist)
+                        }
+                    },
+                )
+            })
+        }
+    }
+}
+
+/// The bounding sphere of every grain: its centroid, and radius 2r·max|v| over the body-frame vertices v.
+fn bounding_spheres(packing: &Packing, grains: &Grains) -> Vec<Sphere> {
+    let reach: Vec<f64> = grains
+        .shapes
+        .iter()
+        .map(|p| {
+            p.vertices
+                .iter()
+                .map(|&v| DVec3::from_array(v).length())
+                .fold(0.0, f64::max)
+        })
+        .collect();
+    packing
+        .spheres
+        .iter()
+        .zip(&grains.poses)
+        .map(|(s, p)| Sphere {
+            radius: 2.0 * s.radius * reach[p.shape as usize],
+            ..*s
+        })
+        .collect()
+}
+
+/// A grain in the world, about its centroid: its vertices 2r·R(q)·v (µm; f64, and f32 for parry), its
+/// faces (the shape's) and their planes n·x = d (n the unit outward normal).
+struct Body<'a> {
+    offsets: Vec<DVec3>,
+    support: Vec<parry3d::math::Vector>,
+    faces: &'a [Vec<u32>],
+    planes: Vec<(DVec3, f64)>,
+}
+
+/// parry's support map of a grain: the vertex farthest along a direction (a convex polyhedron is the
+/// hull of its vertices, so GJK and EPA need nothing else).
+struct Support<'a>(&'a [parry3d::math::Vector]);
+
+impl SupportMap for Support<'_> {
+    fn local_support_point(&self, dir: parry3d::math::Vector) -> parry3d::math::Vector {
+        *self
+            .0
+            .iter()
+            .max_by(|a, b| a.dot(dir).total_cmp(&b.dot(dir)))
+            .expect("a grain has vertices")
+    }
+}
+
+/// A convex polyhedron about some origin (µm): its vertices, faces (indices, counter-clockwise seen from
+/// outside) and face planes.
+struct Solid<'a> {
+    points: Vec<DVec3>,
+    faces: &'a [Vec<u32>],
+    planes: Vec<(DVec3, f64)>,
+}
+
+impl<'a> Solid<'a> {
+    /// Grain `b` about the point `origin` (µm).
+    fn of(b: &'a Body, center: [f64; 3], origin: DVec3) -> Solid<'a> {
+        let c = DVec3::from_array(center) - origin;
+        Solid {
+            points: b.offsets.iter().map(|&o| c + o).collect(),
+            faces: b.faces,
+            planes: b.planes.iter().map(|&(n, d)| (n, d + n.dot(c))).collect(),
+        }
+    }
+
+    /// The box `lo`–`hi` (µm) about `origin`.
+    fn cuboid(lo: [f64; 3], hi: [f64; 3], origin: DVec3) -> Solid<'static> {
+        let points: Vec<DVec3> = (0..8)
+            .map(|k| {
+                let pick = |axis: usize, bit: usize| {
+                    if k >> bit & 1 == 1 {
+                        hi[axis]
+                    } else {
+                        lo[axis]
+                    }
+                };
+                DVec3::new(pick(0, 2), pick(1, 1), pick(2, 0)) - origin
+            })
+            .collect();
+        let planes = faces_planes(&points, &BOX_FACES[..]);
+        Solid {
+            points,
+            faces: &BOX_FACES[..],
+            planes,
+        }
+    }
+}
+
+/// The faces of a box whose vertex k has x from bit 2, y from bit 1, z from bit 0 of k, counter-clockwise
+/// seen from outside.
+static BOX_FACES: std::sync::LazyLock<[Vec<u32>; 6]> = std::sync::LazyLock::new(|| {
+    [
+        vec![0, 1, 3, 2],
+        vec![4, 6, 7, 5],
+        vec![0, 4, 5, 1],
+        vec![2, 3, 7, 6],
+        vec![0, 2, 6, 4],
+        vec![1, 5, 7, 3],
+    ]
+});
+
+/// The plane n·x = d of each face (n the unit outward normal).
+fn faces_planes(points: &[DVec3], faces: &[Vec<u32>]) -> Vec<(DVec3, f64)> {
+    faces
+        .iter()
+        .map(|f| {
+            let polygon: Vec<DVec3> = f.iter().map(|&k| points[k as usize]).collect();
+            let n = area_vector(&polygon).normalize();
+            (n, n.dot(polygon[0]))
+        })
+        .collect()
+}
+
+/// ½ Σ pᵢ × pᵢ₊₁: the polygon's area times its normal (right-hand rule).
+fn area_vector(polygon: &[DVec3]) -> DVec3 {
+    let m = polygon.len();
+    0.5 * (0..m).fold(DVec3::ZERO, |a, i| {
+        a + polygon[i].cross(polygon[(i + 1) % m])
     })
+}
+
+/// Points within this distance (µm, times 1 + |d|) of a plane count as on it in the clipping: a face in the
+/// plane of another solid's face is kept whole, whatever the rounding.
+const ON_PLANE: f64 = 1e-12;
+
+/// The part of the convex `polygon` on the inner side (n·x ≤ d) of every plane (Sutherland–Hodgman).
+fn clip(polygon: Vec<DVec3>, planes: &[(DVec3, f64)]) -> Vec<DVec3> {
+    let mut poly = polygon;
+    for &(n, d) in planes {
+        if poly.is_empty() {
+            break;
+        }
+        let mut kept = Vec::with_capacity(poly.len() + 1);
+        for i in 0..poly.len() {
+            let (a, b) = (poly[i], poly[(i + 1) % poly.len()]);
+            let eps = ON_PLANE * (1.0 + d.abs());
+            let (da, db) = (n.dot(a) - d, n.dot(b) - d);
+            if da <= eps {
+                kept.push(a);
+            }
+            if (da < -eps && db > eps) || (da > eps && db < -eps) {
+                kept.push(a + (b - a) * (da / (da - db)));
+            }
+        }
+        poly = kept;
+    }
+    poly
+}
+
+/// ⅓ ∮ x·n dA over the faces of `a` clipped by the planes of `b`: A's share of the boundary integral of
+/// A ∩ B. Only the planes of `b` that some vertex of `a` lies beyond can cut it; a face beyond one of them
+/// with all its vertices is skipped; a face in the plane of one of `skip`'s faces, same side out, is
+/// left to that face.
+fn clipped_cones(a: &Solid, b: &Solid, skip: Option<&Solid>) -> f64 {
+    let cutting: Vec<(DVec3, f64)> = b
+        .planes
+        .iter()
+        .copied()
+        .filter(|&(n, d)| {
+            a.points
+                .iter()
+                .any(|&p| n.dot(p) > d + ON_PLANE * (1.0 + d.abs()))
+        })
+        .collect();
+    let same = |p: &(DVec3, f64), q: &(DVec3, f64)| {
+        (p.0 - q.0).length() < 1e-9 && (p.1 - q.1).abs() < 1e-9 * (1.0 + p.1.abs())
+    };
+    let mut v = 0.0;
+    for (face, plane) in a.faces.iter().zip(&a.planes) {
+        let beyond = cutting.iter().any(|&(n, d)| {
+            face.iter()
+                .all(|&k| n.dot(a.points[k as usize]) > d + ON_PLANE * (1.0 + d.abs()))
+        });
+        if beyond {
+            continue;
+        }
+        let polygon = clip(
+            face.iter().map(|&k| a.points[k as usize]).collect(),
+            &cutting,
+        );
+        if polygon.len() < 3 || skip.is_some_and(|s| s.planes.iter().any(|q| same(q, plane))) {
+            continue;
+        }
+        v += polygon[0].dot(area_vector(&polygon)) / 3.0;
+    }
+    v
+}
+
+/// The volume of A ∩ B (µm³) by the divergence theorem (see the module doc).
+fn intersection_volume(a: &Solid, b: &Solid) -> f64 {
+    clipped_cones(a, b, None) + clipped_cones(b, a, Some(a))
+}
+
+fn bodies<'a>(packing: &Packing, grains: &'a Grains) -> Vec<Body<'a>> {
+    packing
+        .spheres
+        .iter()
+        .zip(&grains.poses)
+        .map(|(s, p)| {
+            let shape = &grains.shapes[p.shape as usize];
+            let offsets: Vec<DVec3> = shape
+                .world_vertices([0.0; 3], s.radius, p.q)
+                .into_iter()
+                .map(DVec3::from_array)
+                .collect();
+            Body {
+                support: offsets.iter().map(|o| o.as_vec3()).collect(),
+                planes: faces_planes(&offsets, &shape.faces),
+                offsets,
+                faces: &shape.faces,
+            }
+        })
+        .collect()
+}
+
+/// The signed distance of grains `a` and `b` (µm; negative: minus the penetration depth) when it is at
+/// most `prediction` µm, from parry's GJK/EPA on the grains about `a`'s centre.
+fn grain_distance(a: (&Sphere, &Body), b: (&Sphere, &Body), prediction: f64) -> Option<f64> {
+    let offset = DVec3::from_array(b.0.center) - DVec3::from_array(a.0.center);
+    contact_support_map_support_map(
+        &Pose::from_translation(offset.as_vec3()),
+        &Support(&a.1.support),
+        &Support(&b.1.support),
+        prediction as f32,
+    )
+    .map(|c| c.dist as f64)
 }
 
 /// [`diagnose`] over the candidate pairs that `pairs` passes to its visitor (i, j, centre distance),
 /// each unordered pair at most once: they must include every overlapping pair and every pair within the
-/// contact tolerance that is to be counted. A dynamic run's step checks take them from rapier's broad
+/// contact tolerance that is to be counted. For grains the centre distance is not used: each candidate
+/// pair's distance is parry's (see the module doc). A dynamic run's step checks take them from rapier's broad
 /// phase ([`crate::methods`]); the distances are the positions' either way.
 pub fn diagnose_pairs(
     packing: &Packing,
@@ -65,6 +342,9 @@ pub fn diagnose_pairs(
     };
     if n == 0 {
         return d;
+    }
+    if let Some(g) = &packing.grains {
+        return diagnose_grains(packing, g, tolerance_rel, d, pairs);
     }
     let mut lens_volume = 0.0;
     let mut overlap_sum = 0.0;
@@ -104,6 +384,73 @@ pub fn diagnose_pairs(
     d.coordination = 2.0 * d.contacts as f64 / n as f64;
     d.volume_fraction_corrected =
         (packing.solid_volume() - lens_volume - cap_volume) / packing.box_volume();
+    d
+}
+
+/// [`diagnose_pairs`] of a packing of grains (see the module doc): `d` holds the nominal volume fraction.
+fn diagnose_grains(
+    packing: &Packing,
+    grains: &Grains,
+    tolerance_rel: f64,
+    mut d: Diagnostics,
+    pairs: impl FnOnce(&mut dyn FnMut(usize, usize, f64)),
+) -> Diagnostics {
+    let spheres = &packing.spheres;
+    let bodies = bodies(packing, grains);
+    // A grain's solid about the point `origin` (µm).
+    let solid = |i: usize, origin: DVec3| Solid::of(&bodies[i], spheres[i].center, origin);
+    let mut overlap_sum = 0.0;
+    let mut common_volume = 0.0;
+    pairs(&mut |i, j, _| {
+        let small = spheres[i].radius.min(spheres[j].radius);
+        let tolerance = tolerance_rel.max(0.0) * small;
+        let Some(dist) = grain_distance(
+            (&spheres[i], &bodies[i]),
+            (&spheres[j], &bodies[j]),
+            tolerance,
+        ) else {
+            return;
+        };
+        if dist <= tolerance {
+            d.contacts += 1;
+        }
+        if dist < 0.0 {
+            let rel = -dist / small;
+            d.overlapping_pairs += 1;
+            overlap_sum += rel;
+            d.max_overlap_rel = d.max_overlap_rel.max(rel);
+            let origin = DVec3::from_array(spheres[i].center);
+            common_volume += intersection_volume(&solid(i, origin), &solid(j, origin));
+        }
+    });
+    let mut outside_volume = 0.0;
+    for (i, (s, b)) in spheres.iter().zip(&bodies).enumerate() {
+        let mut out = false;
+        for o in &b.offsets {
+            for (k, (c, o)) in s.center.iter().zip(o.to_array()).enumerate() {
+                let p = c + o;
+                let depth = (packing.box_min[k] - p).max(p - packing.box_max[k]);
+                if depth > 0.0 {
+                    out = true;
+                    d.max_wall_penetration_rel = d.max_wall_penetration_rel.max(depth / s.radius);
+                }
+            }
+        }
+        if out {
+            let origin = DVec3::from_array(s.center);
+            let inside = intersection_volume(
+                &solid(i, origin),
+                &Solid::cuboid(packing.box_min, packing.box_max, origin),
+            );
+            outside_volume += s.volume() - inside;
+        }
+    }
+    if d.overlapping_pairs > 0 {
+        d.mean_overlap_rel = overlap_sum / d.overlapping_pairs as f64;
+    }
+    d.coordination = 2.0 * d.contacts as f64 / spheres.len() as f64;
+    d.volume_fraction_corrected =
+        (packing.solid_volume() - common_volume - outside_volume) / packing.box_volume();
     d
 }
 
@@ -179,29 +526,91 @@ pub struct Backbone {
     pub coordination: f64,
 }
 
-/// The [`Backbone`] of `packing`.
+/// The [`Backbone`] of `packing`. For grains the contacts are parry's distances within the tolerance of
+/// the smaller equivalent radius, and a wall is a contact when the grain's nearest vertex is within the
+/// tolerance of its equivalent radius from it.
 pub fn backbone(packing: &Packing, tolerance_rel: f64, min_contacts: usize) -> Backbone {
     let spheres = &packing.spheres;
     let n = spheres.len();
     let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); n];
-    near_pairs(packing, tolerance_rel, |i, j, dist| {
-        let (a, b) = (&spheres[i], &spheres[j]);
-        if dist - a.radius - b.radius <= tolerance_rel * a.radius.min(b.radius) {
-            neighbours[i].push(j as u32);
-            neighbours[j].push(i as u32);
+    let mut link = |i: usize, j: usize| {
+        neighbours[i].push(j as u32);
+        neighbours[j].push(i as u32);
+    };
+    // Each grain's smallest gap to each of the six walls (µm; the sphere's for spheres).
+    let wall_gaps: Vec<[f64; 6]> = match &packing.grains {
+        None => {
+            near_pairs(packing, tolerance_rel, |i, j, dist| {
+                let (a, b) = (&spheres[i], &spheres[j]);
+                if dist - a.radius - b.radius <= tolerance_rel * a.radius.min(b.radius) {
+                    link(i, j);
+                }
+            });
+            spheres
+                .iter()
+                .map(|s| {
+                    let k = |k: usize| {
+                        [
+                            s.center[k] - s.radius - packing.box_min[k],
+                            packing.box_max[k] - s.center[k] - s.radius,
+                        ]
+                    };
+                    let ([a, b], [c, d], [e, f]) = (k(0), k(1), k(2));
+                    [a, b, c, d, e, f]
+                })
+                .collect()
         }
-    });
+        Some(g) => {
+            let bodies = bodies(packing, g);
+            let bounds = bounding_spheres(packing, g);
+            let (r_min, r_max) = spheres.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), s| {
+                (lo.min(s.radius), hi.max(s.radius))
+            });
+            let gap = tolerance_rel.max(0.0) * r_max;
+            pairs_within_gap(
+                &bounds,
+                packing.box_min,
+                packing.box_max,
+                gap,
+                2.0 * r_min,
+                |i, j, dist| {
+                    if dist > bounds[i].radius + bounds[j].radius + gap {
+                        return;
+                    }
+                    let tolerance = tolerance_rel * spheres[i].radius.min(spheres[j].radius);
+                    let dist = grain_distance(
+                        (&spheres[i], &bodies[i]),
+                        (&spheres[j], &bodies[j]),
+                        tolerance,
+                    );
+                    if dist.is_some_and(|d| d <= tolerance) {
+                        link(i, j);
+                    }
+                },
+            );
+            spheres
+                .iter()
+                .zip(&bodies)
+                .map(|(s, b)| {
+                    let mut gaps = [f64::INFINITY; 6];
+                    for o in &b.offsets {
+                        for k in 0..3 {
+                            let p = s.center[k] + o[k];
+                            gaps[2 * k] = gaps[2 * k].min(p - packing.box_min[k]);
+                            gaps[2 * k + 1] = gaps[2 * k + 1].min(packing.box_max[k] - p);
+                        }
+                    }
+                    gaps
+                })
+                .collect()
+        }
+    };
     let walls: Vec<usize> = spheres
         .iter()
-        .map(|s| {
-            (0..3)
-                .flat_map(|k| {
-                    [
-                        s.center[k] - s.radius - packing.box_min[k],
-                        packing.box_max[k] - s.center[k] - s.radius,
-                    ]
-                })
-                .filter(|&gap| gap <= tolerance_rel * s.radius)
+        .zip(&wall_gaps)
+        .map(|(s, gaps)| {
+            gaps.iter()
+                .filter(|&&gap| gap <= tolerance_rel * s.radius)
                 .count()
         })
         .collect();
@@ -339,5 +748,206 @@ mod tests {
         p.spheres[0].center[2] = 0.5;
         let d = diagnose(&p, 0.0);
         assert!((d.max_wall_penetration_rel - 0.5).abs() < 1e-12);
+    }
+
+    /// The normalised cube (volume π/6: edge e = (π/6)^(1/3) diameters) and e.
+    fn unit_cube() -> (crate::geometry::polyhedron::Polyhedron, f64) {
+        let mut points = Vec::new();
+        for x in [-1.0, 1.0] {
+            for y in [-1.0, 1.0] {
+                for z in [-1.0, 1.0] {
+                    points.push([x, y, z]);
+                }
+            }
+        }
+        let cube = crate::geometry::polyhedron::Polyhedron::hull(&points)
+            .unwrap()
+            .normalised();
+        (cube, (std::f64::consts::PI / 6.0).cbrt())
+    }
+
+    /// Cubes (one shape) at `centres` with radii `radii` and orientations `qs`, in the box 0–20 µm.
+    fn cubes(centres: &[[f64; 3]], radii: &[f64], qs: &[[f64; 4]]) -> Packing {
+        use crate::geometry::packing::{Grains, Pose};
+        Packing {
+            box_min: [0.0; 3],
+            box_max: [20.0; 3],
+            spheres: centres
+                .iter()
+                .zip(radii)
+                .enumerate()
+                .map(|(i, (&center, &radius))| Sphere {
+                    id: i as u64,
+                    center,
+                    radius,
+                })
+                .collect(),
+            grains: Some(Grains {
+                shapes: vec![unit_cube().0],
+                poses: qs.iter().map(|&q| Pose { shape: 0, q }).collect(),
+            }),
+        }
+    }
+
+    const IDENTITY: [f64; 4] = [1.0, 0.0, 0.0, 0.0];
+
+    #[test]
+    fn two_cubes_face_to_face_penetrate_by_their_offset() {
+        // Cube A (r = 1: half-edge e µm) and cube B (r = 0.5: half-edge e/2), faces parallel, centres
+        // 1.5 e − δ apart along x: the penetration depth is δ, reported relative to the smaller r = 0.5.
+        // B is turned 90° about x (a cube's symmetry) to exercise the rotation.
+        let (_, e) = unit_cube();
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        for delta in [0.002, 0.03, 0.2] {
+            let p = cubes(
+                &[[10.0, 10.0, 10.0], [10.0 + 1.5 * e - delta, 10.2, 9.9]],
+                &[1.0, 0.5],
+                &[IDENTITY, [h, h, 0.0, 0.0]],
+            );
+            let d = diagnose(&p, 0.01);
+            assert_eq!((d.overlapping_pairs, d.contacts), (1, 1), "δ = {delta}");
+            assert!(
+                (d.max_overlap_rel - delta / 0.5).abs() < 1e-5,
+                "δ = {delta}: {}",
+                d.max_overlap_rel
+            );
+            assert_eq!(d.mean_overlap_rel, d.max_overlap_rel);
+            assert_eq!(d.coordination, 1.0);
+            assert_eq!(d.max_wall_penetration_rel, 0.0);
+            // B's face (e × e) lies inside A's: the common volume is δ e².
+            let expected = (p.solid_volume() - delta * e * e) / 8000.0;
+            assert!(
+                (d.volume_fraction_corrected - expected).abs() < 1e-15,
+                "δ = {delta}: {} against {expected}",
+                d.volume_fraction_corrected
+            );
+        }
+    }
+
+    #[test]
+    fn a_cube_edge_pressed_into_a_face_penetrates_by_its_offset() {
+        // Cube B (r = 1) turned 45° about z presses its vertical edge δ into the face x = e of cube A:
+        // the penetration is δ, and the common volume a prism of length 2e (both cubes span z ± e, so
+        // their top and bottom faces lie in one plane) over the right isosceles triangle of height δ,
+        // area δ²: 2e δ².
+        let (_, e) = unit_cube();
+        let (c, s) = (
+            std::f64::consts::FRAC_PI_8.cos(),
+            std::f64::consts::FRAC_PI_8.sin(),
+        );
+        for delta in [0.003, 0.05] {
+            let p = cubes(
+                &[
+                    [10.0, 10.0, 10.0],
+                    [10.0 + e + e * 2f64.sqrt() - delta, 10.0, 10.0],
+                ],
+                &[1.0, 1.0],
+                &[IDENTITY, [c, 0.0, 0.0, s]],
+            );
+            let d = diagnose(&p, 0.01);
+            assert_eq!(d.overlapping_pairs, 1);
+            assert!(
+                (d.max_overlap_rel - delta).abs() < 1e-5,
+                "δ = {delta}: {}",
+                d.max_overlap_rel
+            );
+            let expected = (p.solid_volume() - 2.0 * e * delta * delta) / 8000.0;
+            assert!(
+                (d.volume_fraction_corrected - expected).abs() < 1e-15,
+                "δ = {delta}: {} against {expected}",
+                d.volume_fraction_corrected
+            );
+        }
+    }
+
+    #[test]
+    fn a_tilted_cube_reaches_a_wall_with_its_corner() {
+        // A cube of half-edge e (r = 1) turned by θ about y: its corners reach e (cos θ + sin θ) along x
+        // from the centre. With the centre that much less p from the wall x = 0, the corner pokes p out.
+        let (_, e) = unit_cube();
+        let theta = 30f64.to_radians();
+        let q = [(theta / 2.0).cos(), 0.0, (theta / 2.0).sin(), 0.0];
+        let reach = e * (theta.cos() + theta.sin());
+        for poke in [0.0, 0.004, 0.05] {
+            let p = cubes(&[[reach - poke, 10.0, 10.0]], &[1.0], &[q]);
+            let d = diagnose(&p, 0.01);
+            assert!(
+                (d.max_wall_penetration_rel - poke).abs() < 1e-12,
+                "poke {poke}: {}",
+                d.max_wall_penetration_rel
+            );
+            // Outside the wall: a prism of length 2e (the edge along y) over the right triangle of
+            // height p at the corner, whose legs make θ and 90° − θ with the wall normal: area
+            // ½ p² (tan θ + cot θ) = p² / sin 2θ.
+            let outside = 2.0 * e * poke * poke / (2.0 * theta).sin();
+            let expected = (p.solid_volume() - outside) / 8000.0;
+            assert!(
+                (d.volume_fraction_corrected - expected).abs() < 1e-15,
+                "poke {poke}: {} against {expected}",
+                d.volume_fraction_corrected
+            );
+        }
+    }
+
+    #[test]
+    fn cubes_whose_bounding_spheres_overlap_but_not_the_cubes() {
+        // Two cubes of half-edge e, faces parallel, gap g: their bounding spheres (radius e√3) overlap
+        // deeply. No penetration; a contact only when the gap is within 0.01 of the radius.
+        let (_, e) = unit_cube();
+        for (gap, contacts) in [(0.05, 0), (0.005, 1)] {
+            let p = cubes(
+                &[[10.0, 10.0, 10.0], [10.0 + 2.0 * e + gap, 10.3, 9.8]],
+                &[1.0, 1.0],
+                &[IDENTITY, IDENTITY],
+            );
+            let d = diagnose(&p, 0.01);
+            assert_eq!(
+                (d.overlapping_pairs, d.contacts),
+                (0, contacts),
+                "gap {gap}"
+            );
+            assert_eq!(d.max_overlap_rel, 0.0);
+        }
+        // Edge to edge along the xy diagonal, 0.1 µm apart: centres 2√2 s apart, within the bounding
+        // spheres' 2√3 e.
+        let s = e + 0.1 / (2.0 * 2f64.sqrt());
+        let p = cubes(
+            &[[10.0, 10.0, 10.0], [10.0 + 2.0 * s, 10.0 + 2.0 * s, 10.0]],
+            &[1.0, 1.0],
+            &[IDENTITY, IDENTITY],
+        );
+        let d = diagnose(&p, 0.01);
+        assert_eq!((d.overlapping_pairs, d.contacts), (0, 0));
+    }
+
+    #[test]
+    fn the_backbone_of_cubes_counts_their_faces_and_vertices() {
+        // Cube A (half-edge e) in the corner of the box, on three walls; cube B beside it along x, on the
+        // walls y = 0 and z = 0, with a face gap g. At g = 0.005 (within 0.01 r) they touch: A has 4
+        // contacts, B 3; at g = 0.05 they do not (their equivalent spheres, r = 1 > e, would still
+        // overlap): A has 3, B 2.
+        let (_, e) = unit_cube();
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        for (gap, coordination) in [(0.005, 3.5), (0.05, 2.5)] {
+            let p = cubes(
+                &[[e, e, e], [3.0 * e + gap, e, e]],
+                &[1.0, 1.0],
+                &[IDENTITY, [h, 0.0, 0.0, h]],
+            );
+            let b = backbone(&p, 0.01, FRICTIONAL_RATTLER_BELOW);
+            assert_eq!(b.rattlers, 0, "gap {gap}");
+            assert!(
+                (b.coordination - coordination).abs() < 1e-12,
+                "gap {gap}: {b:?}"
+            );
+        }
+        // Frictionless (4 contacts needed): B rattles at g = 0.005, and then A.
+        let p = cubes(
+            &[[e, e, e], [3.0 * e + 0.005, e, e]],
+            &[1.0, 1.0],
+            &[IDENTITY, IDENTITY],
+        );
+        let b = backbone(&p, 0.01, RATTLER_BELOW);
+        assert_eq!((b.rattlers, b.coordination), (2, 0.0));
     }
 }
