@@ -383,6 +383,222 @@ fn merge_coplanar(vertices: &[[f64; 3]], triangles: &[[u32; 3]]) -> Vec<Vec<u32>
         .collect()
 }
 
+/// The convex polygon in which the plane n·x = h cuts a convex polyhedron ([`plane_section`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Section {
+    /// The polygon's corners in order (counter-clockwise about n), in the polyhedron's coordinates.
+    pub vertices: Vec<[f64; 3]>,
+    /// µm² (or body units²).
+    pub area: f64,
+    /// µm (or body units).
+    pub perimeter: f64,
+}
+
+/// The plane n·x = h (n is normalised here) of a section or a slab boundary, with the signed distances of
+/// the vertices from it.
+fn distances(vertices: &[[f64; 3]], n: DVec3, h: f64) -> Vec<f64> {
+    vertices.iter().map(|&p| n.dot(v(p)) - h).collect()
+}
+
+/// The unit normal of a section or slab; a zero or non-finite `n` is a caller's bug.
+fn unit_normal(n: [f64; 3]) -> DVec3 {
+    let u = v(n).normalize_or_zero();
+    assert!(
+        u != DVec3::ZERO,
+        "a section plane needs a non-zero, finite normal, got {n:?}"
+    );
+    u
+}
+
+/// The section of the convex polyhedron (`vertices` in world coordinates, e.g.
+/// [`Polyhedron::world_vertices`], and its `faces`) by the plane n·x = h: the points where the plane crosses
+/// the edges (and the vertices that lie on it), ordered by angle about their mean in the plane. None when
+/// the plane misses the polyhedron or only touches it (fewer than three distinct points, or no area).
+pub fn plane_section(
+    vertices: &[[f64; 3]],
+    faces: &[Vec<u32>],
+    n: [f64; 3],
+    h: f64,
+) -> Option<Section> {
+    let n = unit_normal(n);
+    let d = distances(vertices, n, h);
+    let mut points: Vec<DVec3> = Vec::new();
+    for (k, &dk) in d.iter().enumerate() {
+        if dk == 0.0 {
+            points.push(v(vertices[k]));
+        }
+    }
+    for face in faces {
+        for (k, &a) in face.iter().enumerate() {
+            let b = face[(k + 1) % face.len()];
+            // Each edge once (the faces run both ways along it), crossed strictly.
+            let (da, db) = (d[a as usize], d[b as usize]);
+            if a < b && ((da < 0.0 && db > 0.0) || (da > 0.0 && db < 0.0)) {
+                let t = da / (da - db);
+                points.push(v(vertices[a as usize]).lerp(v(vertices[b as usize]), t));
+            }
+        }
+    }
+    if points.len() < 3 {
+        return None;
+    }
+    let centre = points.iter().fold(DVec3::ZERO, |a, &p| a + p) / points.len() as f64;
+    let u = n.any_orthonormal_vector();
+    let w = n.cross(u);
+    let angle = |p: &DVec3| (*p - centre).dot(w).atan2((*p - centre).dot(u));
+    points.sort_by(|a, b| angle(a).total_cmp(&angle(b)));
+    let mut area_vector = DVec3::ZERO;
+    let mut perimeter = 0.0;
+    for (k, &p) in points.iter().enumerate() {
+        let q = points[(k + 1) % points.len()];
+        area_vector += (p - centre).cross(q - centre);
+        perimeter += p.distance(q);
+    }
+    let area = 0.5 * area_vector.dot(n);
+    (area > 0.0).then(|| Section {
+        vertices: points.iter().map(|p| p.to_array()).collect(),
+        area,
+        perimeter,
+    })
+}
+
+/// The part of the polygon `points` whose signed distances `d` are ≤ 0 (Sutherland–Hodgman against one plane).
+fn clip_below(points: &[DVec3], d: &[f64]) -> Vec<DVec3> {
+    let mut out = Vec::new();
+    for k in 0..points.len() {
+        let j = (k + 1) % points.len();
+        let (p, q, dp, dq) = (points[k], points[j], d[k], d[j]);
+        if dp <= 0.0 {
+            out.push(p);
+        }
+        if (dp < 0.0 && dq > 0.0) || (dp > 0.0 && dq < 0.0) {
+            out.push(p.lerp(q, dp / (dp - dq)));
+        }
+    }
+    out
+}
+
+/// The polygon's area vector ½ Σ pₖ × pₖ₊₁ (its area times its unit normal).
+fn area_vector(points: &[DVec3]) -> DVec3 {
+    let mut a = DVec3::ZERO;
+    for (k, &p) in points.iter().enumerate() {
+        a += p.cross(points[(k + 1) % points.len()]);
+    }
+    0.5 * a
+}
+
+/// The volume of the convex polyhedron below the plane, {n·x ≤ h}: each face clipped to the half-space
+/// and the fan of tetrahedra from a point c on the plane, V = Σ (1/6) (a−c)·((b−c)×(e−c)) over the clipped
+/// faces' triangles; the cap, which lies in the plane through c, adds nothing.
+fn volume_below(vertices: &[[f64; 3]], faces: &[Vec<u32>], n: DVec3, h: f64) -> f64 {
+    let d = distances(vertices, n, h);
+    if d.iter().all(|&x| x >= 0.0) {
+        return 0.0;
+    }
+    let mean = vertices.iter().fold(DVec3::ZERO, |a, &p| a + v(p)) / vertices.len() as f64;
+    let c = mean - (n.dot(mean) - h) * n;
+    let mut vol = 0.0;
+    for face in faces {
+        let pts: Vec<DVec3> = face.iter().map(|&i| v(vertices[i as usize]) - c).collect();
+        let dist: Vec<f64> = face.iter().map(|&i| d[i as usize]).collect();
+        let clipped = clip_below(&pts, &dist);
+        for k in 1..clipped.len().saturating_sub(1) {
+            vol += clipped[0].dot(clipped[k].cross(clipped[k + 1])) / 6.0;
+        }
+    }
+    vol
+}
+
+/// The exact volume of the convex polyhedron (`vertices` in world coordinates and its `faces`) inside the
+/// slab lo ≤ n·x ≤ hi: V(hi) − V(lo), V(h) the volume below the plane n·x = h. Slabs that tile a range
+/// covering the polyhedron sum to its volume (up to rounding).
+pub fn slab_volume(
+    vertices: &[[f64; 3]],
+    faces: &[Vec<u32>],
+    n: [f64; 3],
+    lo: f64,
+    hi: f64,
+) -> f64 {
+    let n = unit_normal(n);
+    if hi <= lo {
+        return 0.0;
+    }
+    volume_below(vertices, faces, n, hi) - volume_below(vertices, faces, n, lo)
+}
+
+/// The exact surface area of the convex polyhedron (`vertices` in world coordinates and its `faces`)
+/// inside the slab lo ≤ n·x < hi: each face clipped to the slab. A face parallel to the slab lies at one
+/// height c and counts whole when lo ≤ c < hi, so that slabs tiling a range covering the polyhedron sum
+/// to its whole surface even when a face lies in a slab boundary.
+pub fn slab_surface(
+    vertices: &[[f64; 3]],
+    faces: &[Vec<u32>],
+    n: [f64; 3],
+    lo: f64,
+    hi: f64,
+) -> f64 {
+    let n = unit_normal(n);
+    if hi <= lo {
+        return 0.0;
+    }
+    let mut area = 0.0;
+    for face in faces {
+        let pts: Vec<DVec3> = face.iter().map(|&i| v(vertices[i as usize])).collect();
+        let whole = area_vector(&pts);
+        let len = whole.length();
+        if len == 0.0 {
+            continue;
+        }
+        if whole.dot(n).abs() >= len * (1.0 - 1e-12) {
+            let c = pts.iter().map(|p| n.dot(*p)).sum::<f64>() / pts.len() as f64;
+            if lo <= c && c < hi {
+                area += len;
+            }
+            continue;
+        }
+        let above: Vec<f64> = pts.iter().map(|p| lo - n.dot(*p)).collect();
+        let pts = clip_below(&pts, &above);
+        let below: Vec<f64> = pts.iter().map(|p| n.dot(*p) - hi).collect();
+        let pts = clip_below(&pts, &below);
+        if pts.len() >= 3 {
+            area += area_vector(&pts).length();
+        }
+    }
+    area
+}
+
+impl Polyhedron {
+    /// The mean caliper diameter b̄ (the mean width over isotropic directions) of the convex polyhedron:
+    /// b̄ = M/(2π) with the integral of mean curvature M = ½ Σ_edges ℓₑ (π − θₑ), θₑ the interior dihedral
+    /// angle at edge e (π − θₑ is the angle between its two faces' outward normals), so
+    /// b̄ = (1/4π) Σ ℓₑ (π − θₑ) (Santaló 1976, Integral Geometry and Geometric Probability, §13.6; the
+    /// unit cube: 12 · π/2 / 4π = 3/2). By Crofton's and Cauchy's formulas the mean area of the sections by
+    /// isotropic uniform random planes that hit the body is V/b̄.
+    pub fn mean_caliper_diameter(&self) -> f64 {
+        let normals: Vec<DVec3> = self.faces.iter().map(|f| self.face_plane(f).0).collect();
+        let mut edge_face = std::collections::HashMap::new();
+        for (f, face) in self.faces.iter().enumerate() {
+            for (k, &a) in face.iter().enumerate() {
+                edge_face.insert((a, face[(k + 1) % face.len()]), f);
+            }
+        }
+        // In the faces' order, so that the sum is the same bit for bit on every run.
+        let mut sum = 0.0;
+        for (f, face) in self.faces.iter().enumerate() {
+            for (k, &a) in face.iter().enumerate() {
+                let b = face[(k + 1) % face.len()];
+                if a < b
+                    && let Some(&g) = edge_face.get(&(b, a))
+                {
+                    let len = v(self.vertices[a as usize]).distance(v(self.vertices[b as usize]));
+                    sum += len * normals[f].dot(normals[g]).clamp(-1.0, 1.0).acos();
+                }
+            }
+        }
+        sum / (4.0 * PI)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -523,5 +739,214 @@ mod tests {
             Polyhedron::from_faces(c.vertices.clone(), bad),
             Err(PolyhedronError::BadIndex { vertex: 99, .. })
         ));
+    }
+
+    fn unit_cube() -> Polyhedron {
+        Polyhedron::hull(&cube(1.0)).unwrap()
+    }
+
+    fn corner_tetrahedron() -> Polyhedron {
+        Polyhedron::hull(&[[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]).unwrap()
+    }
+
+    #[test]
+    fn sections_of_the_cube_are_squares_triangles_and_the_hexagon() {
+        let c = unit_cube();
+        let s = plane_section(&c.vertices, &c.faces, [0.0, 0.0, 2.0], 0.3).unwrap();
+        assert_eq!(s.vertices.len(), 4);
+        assert!((s.area - 1.0).abs() < 1e-12 && (s.perimeter - 4.0).abs() < 1e-12);
+        // Normal to a body diagonal, x + y + z = t: a triangle of side t√2 for t < 1, the regular hexagon
+        // of side √2/2 at t = 3/2.
+        let n = [1.0, 1.0, 1.0];
+        let t = 0.6;
+        let s = plane_section(&c.vertices, &c.faces, n, t / 3f64.sqrt()).unwrap();
+        assert_eq!(s.vertices.len(), 3);
+        assert!(
+            (s.area - 3f64.sqrt() / 2.0 * t * t).abs() < 1e-12,
+            "{}",
+            s.area
+        );
+        assert!((s.perimeter - 3.0 * 2f64.sqrt() * t).abs() < 1e-12);
+        let s = plane_section(&c.vertices, &c.faces, n, 1.5 / 3f64.sqrt()).unwrap();
+        assert_eq!(s.vertices.len(), 6);
+        assert!((s.area - 3.0 * 3f64.sqrt() / 4.0).abs() < 1e-12);
+        assert!((s.perimeter - 3.0 * 2f64.sqrt()).abs() < 1e-12);
+        // Through a vertex only, or missing: no section.
+        assert!(plane_section(&c.vertices, &c.faces, n, 0.0).is_none());
+        assert!(plane_section(&c.vertices, &c.faces, n, 2.0).is_none());
+    }
+
+    #[test]
+    fn slabs_of_the_cube_and_the_tetrahedron_match_their_closed_forms() {
+        let c = unit_cube();
+        // Along a body diagonal, the volume below x + y + z = t: t³/6, (t³ − 3(t − 1)³)/6, 1 − (3 − t)³/6.
+        let below = |t: f64| match t {
+            t if t <= 1.0 => t.powi(3) / 6.0,
+            t if t <= 2.0 => (t.powi(3) - 3.0 * (t - 1.0).powi(3)) / 6.0,
+            t => 1.0 - (3.0 - t).powi(3) / 6.0,
+        };
+        let s3 = 3f64.sqrt();
+        for (a, b) in [(0.2, 0.9), (0.5, 1.7), (1.2, 2.8), (0.0, 3.0)] {
+            let got = slab_volume(&c.vertices, &c.faces, [1.0, 1.0, 1.0], a / s3, b / s3);
+            assert!(
+                (got - (below(b) - below(a))).abs() < 1e-12,
+                "[{a}, {b}]: {got}"
+            );
+        }
+        let got = slab_volume(&c.vertices, &c.faces, [0.0, 0.0, 1.0], 0.25, 0.7);
+        assert!((got - 0.45).abs() < 1e-12);
+        // The cube between z = 0.25 and 0.7: four side strips of 0.45 each.
+        let got = slab_surface(&c.vertices, &c.faces, [0.0, 0.0, 1.0], 0.25, 0.7);
+        assert!((got - 1.8).abs() < 1e-12);
+
+        // The corner tetrahedron along z: below z = h, 1/6 − (1 − h)³/6; between lo and hi the two
+        // upright faces give 2 ∫ (1 − z) dz and the slanted one √3 ((1 − lo)² − (1 − hi)²)/2.
+        let t = corner_tetrahedron();
+        let (lo, hi): (f64, f64) = (0.2, 0.55);
+        let want_v = ((1.0 - lo).powi(3) - (1.0 - hi).powi(3)) / 6.0;
+        let got = slab_volume(&t.vertices, &t.faces, [0.0, 0.0, 1.0], lo, hi);
+        assert!((got - want_v).abs() < 1e-12, "{got} vs {want_v}");
+        let strip = ((1.0 - lo).powi(2) - (1.0 - hi).powi(2)) / 2.0;
+        let want_s = 2.0 * strip + s3 * strip;
+        let got = slab_surface(&t.vertices, &t.faces, [0.0, 0.0, 1.0], lo, hi);
+        assert!((got - want_s).abs() < 1e-12, "{got} vs {want_s}");
+        // The base z = 0 lies in the boundary: it belongs to the slab above it, not to the one below.
+        let base = slab_surface(&t.vertices, &t.faces, [0.0, 0.0, 1.0], 0.0, 1e-9);
+        assert!((base - 0.5).abs() < 1e-6);
+        assert_eq!(
+            slab_surface(&t.vertices, &t.faces, [0.0, 0.0, 1.0], -1.0, 0.0),
+            0.0
+        );
+    }
+
+    /// A tilted, shifted irregular body: the hull of 40 points of a 3 : 2 : 1 ellipsoid.
+    fn tilted_body() -> (Vec<[f64; 3]>, Polyhedron) {
+        let rot = DQuat::from_euler(glamx::EulerRot::XYZ, 0.4, 1.3, -0.2);
+        let pts: Vec<[f64; 3]> = (0..40)
+            .map(|k| {
+                let z = 1.0 - (2.0 * k as f64 + 1.0) / 40.0;
+                let a = k as f64 * 2.399_963;
+                let s = (1.0 - z * z).sqrt();
+                (rot * DVec3::new(3.0 * s * a.cos(), 2.0 * s * a.sin(), z)
+                    + DVec3::new(5.0, -2.0, 1.0))
+                .to_array()
+            })
+            .collect();
+        let p = Polyhedron::hull(&pts).unwrap();
+        (pts, p)
+    }
+
+    #[test]
+    fn cavalieri_the_section_areas_integrate_to_the_volume_and_slabs_tile_it() {
+        let (_, p) = tilted_body();
+        let volume = p.mass_properties().volume;
+        let surface = p.surface_area();
+        let n = [0.3, -0.5, 0.8];
+        let u = DVec3::from_array(n).normalize();
+        let hs: Vec<f64> = p
+            .vertices
+            .iter()
+            .map(|&q| u.dot(DVec3::from_array(q)))
+            .collect();
+        let (lo, hi) = hs
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &h| {
+                (a.min(h), b.max(h))
+            });
+        // Midpoint rule on A(h), piecewise quadratic: error O(Δh²).
+        let steps = 4000;
+        let dh = (hi - lo) / steps as f64;
+        let integral: f64 = (0..steps)
+            .map(|k| {
+                plane_section(&p.vertices, &p.faces, n, lo + (k as f64 + 0.5) * dh)
+                    .map_or(0.0, |s| s.area)
+            })
+            .sum::<f64>()
+            * dh;
+        assert!(
+            (integral / volume - 1.0).abs() < 1e-5,
+            "∫A dh = {integral}, V = {volume}"
+        );
+        // Slabs of uneven widths from below the body to above it: volumes and surfaces sum to the whole.
+        let cuts: Vec<f64> = (0..=13)
+            .map(|k| lo - 0.1 + (hi - lo + 0.2) * (k as f64 / 13.0).powf(1.3))
+            .collect();
+        let (mut vs, mut ss) = (0.0, 0.0);
+        for w in cuts.windows(2) {
+            vs += slab_volume(&p.vertices, &p.faces, n, w[0], w[1]);
+            ss += slab_surface(&p.vertices, &p.faces, n, w[0], w[1]);
+        }
+        assert!((vs - volume).abs() < 1e-12 * volume, "{vs} vs {volume}");
+        assert!((ss - surface).abs() < 1e-12 * surface, "{ss} vs {surface}");
+        // The cube tiled at its own faces' heights: each face counted once.
+        let c = unit_cube();
+        let total: f64 = [(0.0, 0.5), (0.5, 1.0), (1.0, 1.5)]
+            .iter()
+            .map(|&(a, b)| slab_surface(&c.vertices, &c.faces, [0.0, 0.0, 1.0], a, b))
+            .sum();
+        assert!((total - 6.0).abs() < 1e-12, "{total}");
+    }
+
+    #[test]
+    fn mean_caliper_diameters_are_exact() {
+        assert!((unit_cube().mean_caliper_diameter() - 1.5).abs() < 1e-12);
+        // A box a × b × c: b̄ = (a + b + c)/2 (each edge's exterior angle is π/2).
+        let b = Polyhedron::hull(
+            &cube(1.0)
+                .iter()
+                .map(|p| [4.0 * p[0], 2.0 * p[1], p[2]])
+                .collect::<Vec<_>>(),
+        )
+        .unwrap();
+        assert!((b.mean_caliper_diameter() - 3.5).abs() < 1e-12);
+        // The regular tetrahedron of edge a: b̄ = 6a (π − arccos(1/3))/4π = (3a/2π) arccos(−1/3) ≈ 0.9123 a.
+        let t = Polyhedron::hull(&[
+            [1.0, 1.0, 1.0],
+            [1.0, -1.0, -1.0],
+            [-1.0, 1.0, -1.0],
+            [-1.0, -1.0, 1.0],
+        ])
+        .unwrap();
+        let a = 8f64.sqrt();
+        let want = 6.0 * a * (PI - (1.0f64 / 3.0).acos()) / (4.0 * PI);
+        assert!((t.mean_caliper_diameter() - want).abs() < 1e-12);
+    }
+
+    #[test]
+    fn random_sections_have_mean_area_volume_over_mean_caliper_diameter() {
+        use rand::{RngExt, SeedableRng};
+        // Isotropic uniform random planes hitting the body (a uniform direction, an offset uniform over
+        // the bounding sphere, the misses dropped): E[A] = V/b̄ (unit cube: 2/3).
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let (_, body) = tilted_body();
+        for p in [unit_cube(), body] {
+            let m = p.mass_properties();
+            let centre = DVec3::from_array(m.centroid);
+            let reach = p
+                .vertices
+                .iter()
+                .map(|&q| DVec3::from_array(q).distance(centre))
+                .fold(0.0, f64::max);
+            let (mut sum, mut sum2, mut hits) = (0.0, 0.0, 0usize);
+            while hits < 40_000 {
+                let z: f64 = rng.random_range(-1.0..1.0);
+                let a: f64 = rng.random_range(0.0..2.0 * PI);
+                let s = (1.0 - z * z).sqrt();
+                let n = DVec3::new(s * a.cos(), s * a.sin(), z);
+                let h = n.dot(centre) + rng.random_range(-reach..reach);
+                if let Some(sec) = plane_section(&p.vertices, &p.faces, n.to_array(), h) {
+                    sum += sec.area;
+                    sum2 += sec.area * sec.area;
+                    hits += 1;
+                }
+            }
+            let mean = sum / hits as f64;
+            let se = ((sum2 / hits as f64 - mean * mean) / hits as f64).sqrt();
+            let want = m.volume / p.mean_caliper_diameter();
+            assert!(
+                (mean - want).abs() < 4.0 * se,
+                "mean {mean} ± {se}, V/b̄ = {want}"
+            );
+        }
     }
 }

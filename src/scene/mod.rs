@@ -3,7 +3,9 @@
 //! A scene names the cement (`[cement]`, its size distribution and density in g/cm³) and the mix (`[mix]`,
 //! the number of particles and the water/cement ratio or the volume fraction) and what the ITZ forms
 //! against (`[interface]`: `shape = "walls"`, the default, or `"sphere"` with `radius_um`, a grain at the
-//! box centre, [`LoadedScene::grain`]); every other table belongs
+//! box centre, [`LoadedScene::grain`]) and the particles' shape (`[shape]`, [`crate::models::shape`]:
+//! spheres without it; with a non-spherical kind, `[hydration]`, a model of spheres, is refused); every
+//! other table belongs
 //! to a stage (`[pack]`, `[configuration]`, `[sections]`, `[hydration]`), which reads, checks and resolves
 //! it ([`crate::stages::load_scene`]). This module reads the file, applies the `--set key.path=value`
 //! overrides (the value is read as a TOML value: `--set mix.particles=500`, `--set pack.method=rsa` or
@@ -26,6 +28,7 @@ use crate::base::error::{Error, Result};
 use crate::geometry::interface::Grain;
 use crate::geometry::packing::Sphere;
 use crate::models::psd::{Psd, check_edges};
+use crate::models::shape::ShapeTable;
 
 pub mod keys;
 pub mod quality;
@@ -65,7 +68,15 @@ pub const VOLUME_FRACTION_RANGE: (f64, f64) = (0.01, 0.9);
 pub const MIN_LAW_MASS: f64 = 1e-6;
 
 /// The keys of a scene that are not stage tables.
-pub const CORE_KEYS: [&str; 6] = ["name", "seed", "quality", "cement", "mix", "interface"];
+pub const CORE_KEYS: [&str; 7] = [
+    "name",
+    "seed",
+    "quality",
+    "cement",
+    "mix",
+    "interface",
+    "shape",
+];
 
 /// The core of a scene: what every stage shares.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq, schemars::JsonSchema)]
@@ -89,6 +100,9 @@ struct Core {
     /// `[interface]`: what the ITZ forms against (default: the box walls).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     interface: Option<InterfaceTable>,
+    /// `[shape]`: the particles' shape (default: spheres).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    shape: Option<ShapeTable>,
 }
 
 /// A whole scene: the core tables, typed, and the stage tables as TOML.
@@ -104,6 +118,9 @@ pub struct Scene {
     pub mix: Option<Mix>,
     /// `[interface]`: what the ITZ forms against (None: the pair of box walls).
     pub interface: Option<InterfaceTable>,
+    /// `[shape]`: the particles' shape (None: spheres); after loading, resolved (its kind's defaults
+    /// filled in, `file` absolute).
+    pub shape: Option<ShapeTable>,
     /// The stage tables (`pack`, `sections`, …) in the order of the file; after loading, each is the
     /// stage's resolved table (defaults filled in).
     pub tables: toml::Table,
@@ -119,6 +136,7 @@ impl Scene {
             cement: self.cement.clone(),
             mix: self.mix.clone(),
             interface: self.interface.clone(),
+            shape: self.shape.clone(),
         };
         let mut t = toml::Table::try_from(&core).expect("the core tables serialise");
         t.extend(self.tables.clone());
@@ -824,6 +842,7 @@ pub fn read(path: Option<&Path>, overrides: &[String]) -> Result<LoadedScene> {
             cement: core.cement,
             mix: core.mix,
             interface: core.interface,
+            shape: core.shape,
             tables,
         },
         source,
@@ -841,6 +860,9 @@ pub fn read(path: Option<&Path>, overrides: &[String]) -> Result<LoadedScene> {
         loaded.scene.cement.file = Some(loaded.resolve(f));
     }
     validate(&loaded)?;
+    if let Some(t) = &loaded.scene.shape {
+        loaded.scene.shape = Some(t.resolve(&loaded)?);
+    }
     Ok(loaded)
 }
 
@@ -1029,6 +1051,17 @@ fn validate(l: &LoadedScene) -> Result<()> {
             }
             (Shape::Walls, None) => {}
         }
+    }
+    if let Some(shape) = l.scene.shape.as_ref().filter(|s| !s.is_sphere())
+        && l.has_table("hydration")
+    {
+        return Err(l.value_error(
+            "hydration",
+            format!(
+                "[hydration] cannot run with [shape] kind = \"{}\": the concentric-sphere hydration model is a model of spheres (each grain a core of cement in shells of gel), and equivalent-volume spheres would not be an honest stand-in for angular grains; remove [hydration] or [shape] (or give kind = \"sphere\")",
+                shape.kind.name()
+            ),
+        ));
     }
     Ok(())
 }
