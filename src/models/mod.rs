@@ -1,4 +1,4 @@
-//! The physics and the estimators, free of scene files: size distributions ([`psd`]) and the jamming
+//! The physics and the estimators, free of scene files (the shape library alone reads its `[shape]` table): size distributions ([`psd`]) and the jamming
 //! fraction they predict ([`jamming`]), stereology of
 //! serial sections ([`stereology`]), radial profiles and random sections around a grain ([`radial`]), the concentric-sphere hydration model ([`hydration`]) and its voxel
 //! microstructure ([`microstructure`]), the packing as a VCCTL/CEMHYD3D voxel image ([`vcctl`]), and the particles'

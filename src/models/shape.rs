@@ -124,6 +124,7 @@ pub struct ShapeTable {
     /// ellipsoid, cement, and a spherical-harmonic file: the hull's point count, 4–10000 (default 64 for an
     /// ellipsoid, 10 for a cement grain, 256 directions for a spherical-harmonic particle).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(range(min = 4, max = 10000))]
     pub vertices: Option<usize>,
     /// cement: the mean elongation L/T (≥ 1; default 2.0, CCRL-133's X-ray CT).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -139,9 +140,10 @@ pub struct ShapeTable {
     pub flatness_spread: Option<f64>,
     /// cement: how many distinct grains the library holds, 1–100000 (default 64); each particle draws one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(range(min = 1, max = 100000))]
     pub library_size: Option<usize>,
     /// file: a shapes.json, a VCCTL spherical-harmonic file (lines n m Re(a_nm) Im(a_nm)), or a folder of
-    /// *.anm / *anm.dat files (relative paths are relative to the scene file).
+    /// `*.anm` / `*anm.dat` files (relative paths are relative to the scene file).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub file: Option<PathBuf>,
 }
