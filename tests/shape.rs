@@ -7,9 +7,17 @@ use common::{scene, spacepack, stderr};
 
 #[test]
 fn a_shaped_scene_with_hydration_is_refused_naming_both_tables() {
-    let s = scene("shape-hydration-refused.toml");
-    for command in ["run", "hydrate", "pack"] {
-        let o = spacepack(&["-q", command, &s]);
+    let s = scene("shape-cement-tiny.toml");
+    // `hydrate` adds a [hydration] table of defaults; `run` and `pack` are given one.
+    let with_table = ["--set", "hydration.end_h=10"];
+    for (command, set) in [
+        ("hydrate", &[][..]),
+        ("run", &with_table[..]),
+        ("pack", &with_table[..]),
+    ] {
+        let mut args = vec!["-q", command, s.as_str()];
+        args.extend_from_slice(set);
+        let o = spacepack(&args);
         assert_eq!(o.status.code(), Some(2), "{command}: {}", stderr(&o));
         let err = stderr(&o);
         assert!(
@@ -18,7 +26,15 @@ fn a_shaped_scene_with_hydration_is_refused_naming_both_tables() {
         );
     }
     // Spheres hydrate: the same scene with kind = "sphere" loads (psd reads the scene and stops).
-    let o = spacepack(&["-q", "psd", &s, "--set", "shape.kind=\"sphere\""]);
+    let o = spacepack(&[
+        "-q",
+        "psd",
+        &s,
+        "--set",
+        "shape.kind=\"sphere\"",
+        "--set",
+        with_table[1],
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
 }
 
