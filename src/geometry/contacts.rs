@@ -205,6 +205,12 @@ pub fn backbone(packing: &Packing, tolerance_rel: f64, min_contacts: usize) -> B
                 .count()
         })
         .collect();
+    backbone_of(&neighbours, &walls, min_contacts)
+}
+
+/// The [`Backbone`] of a contact network: each particle's neighbours and its number of wall contacts.
+pub fn backbone_of(neighbours: &[Vec<u32>], walls: &[usize], min_contacts: usize) -> Backbone {
+    let n = neighbours.len();
     let mut degree: Vec<usize> = (0..n).map(|i| neighbours[i].len() + walls[i]).collect();
     let mut alive = vec![true; n];
     let mut queue: Vec<usize> = (0..n).filter(|&i| degree[i] < min_contacts).collect();

@@ -49,7 +49,8 @@ pub const FILE: &str = "checkpoint.bin";
 /// The first bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"SPKCKPT\0";
 /// The version of the layout and of the state's fields; a checkpoint of another version is refused.
-pub const FORMAT_VERSION: u32 = 1;
+/// (2: the simulation holds the shapes of convex grains.)
+pub const FORMAT_VERSION: u32 = 2;
 /// Runs the budget estimates above this many seconds get wall-time checkpoints by default.
 pub const LONG_RUN_S: f64 = 600.0;
 /// The wall time between two default checkpoints, s.

@@ -118,8 +118,10 @@ use super::{Method, Packed, params, to_table};
 use crate::base::error::{Error, Result};
 use crate::base::progress::Progress;
 use crate::geometry::contacts::{
-    Backbone, CONTACT_TOLERANCE_REL, FRICTIONAL_RATTLER_BELOW, RATTLER_BELOW, backbone, diagnose,
+    Backbone, CONTACT_TOLERANCE_REL, FRICTIONAL_RATTLER_BELOW, RATTLER_BELOW, backbone, backbone_of,
+    diagnose,
 };
+use crate::geometry::polyhedron::Polyhedron;
 use crate::geometry::interface::Grain;
 use crate::geometry::packing::{Packing, Sphere};
 use crate::models::jamming::{self, REACH_MARGIN};
@@ -380,7 +382,22 @@ impl Method for Compaction {
     }
 
     fn pack(&self, table: &toml::Table, l: &LoadedScene, out: &Path) -> Result<Packed> {
+        self.pack_with(table, l, out, None)
+    }
+}
+
+impl Compaction {
+    /// [`Method::pack`] with the scene's shape library (None: spheres; see [`super::sim`], "Convex
+    /// grains").
+    pub fn pack_with(
+        &self,
+        table: &toml::Table,
+        l: &LoadedScene,
+        out: &Path,
+        shapes: Option<&[Polyhedron]>,
+    ) -> Result<Packed> {
         let mut p = CompactionParams::read(table, l)?;
+        refuse_attraction_with_shapes(&p.dynamics, shapes, l)?;
         if preset_start(l)
             && let Ok(phi) = l.target_fraction()
         {
@@ -415,6 +432,7 @@ impl Method for Compaction {
             &mut rows,
             Some(&mut checkpoints),
             resume,
+            shapes,
         );
         write_rows(&out.join("compaction.csv"), &rows)?;
         if !matches!(run, Err(Error::Interrupted { .. })) {
@@ -430,7 +448,7 @@ impl Method for Compaction {
                 &run.packing,
                 l.scene.cement.density_g_cm3,
                 p.compaction_friction.unwrap_or(p.dynamics.friction) > 0.0,
-            );
+            )?;
             tracing::info!(
                 "jammed at φ_J = {:.4} (central cube {}), coordination {:.2} ({:.2} without the {} rattlers), w/c {:.3}",
                 j.phi_j,
@@ -461,6 +479,21 @@ impl Method for Compaction {
             results,
         })
     }
+}
+
+/// `[pack.attraction]` acts between spheres: refused with a shape library.
+pub(super) fn refuse_attraction_with_shapes(
+    d: &super::sim::Dynamics,
+    shapes: Option<&[Polyhedron]>,
+    l: &LoadedScene,
+) -> Result<()> {
+    if d.attraction.is_some() && shapes.is_some() {
+        return Err(l.value_error(
+            "pack.attraction",
+            "the attraction acts between spheres: it is not available with convex grains ([shape] other than \"sphere\")",
+        ));
+    }
+    Ok(())
 }
 
 /// A run that jammed short of its target, with what the jamming estimate says of these sizes: the
@@ -569,9 +602,44 @@ pub struct Jamming {
 }
 
 /// The jamming measures of a jammed packing of cement of density `density` g/cm³ (`frictional`: its
-/// contacts carry friction, which sets the rattler criterion of [`backbone`]).
-pub fn jamming(p: &Packing, density: f64, frictional: bool) -> Jamming {
-    let diag = diagnose(p, CONTACT_TOLERANCE_REL);
+/// contacts carry friction, which sets the rattler criterion of [`backbone`]). With convex grains the
+/// contacts are parry's exact ones ([`super::grains`]) and a wall contact is a vertex within the tolerance
+/// of the wall.
+pub fn jamming(p: &Packing, density: f64, frictional: bool) -> Result<Jamming> {
+    let min_contacts = if frictional {
+        FRICTIONAL_RATTLER_BELOW
+    } else {
+        RATTLER_BELOW
+    };
+    let (diag, backbone) = if p.grains.is_some() {
+        let mut found = Vec::new();
+        super::grains::near_pairs(p, CONTACT_TOLERANCE_REL, |i, j, d| found.push((i, j, d)))?;
+        let mut neighbours = vec![Vec::new(); p.spheres.len()];
+        for &(i, j, _) in &found {
+            neighbours[i].push(j as u32);
+            neighbours[j].push(i as u32);
+        }
+        let walls: Vec<usize> = super::grains::wall_gaps(p)
+            .iter()
+            .zip(&p.spheres)
+            .map(|(g, s)| {
+                g.iter()
+                    .filter(|&&gap| gap <= CONTACT_TOLERANCE_REL * s.radius)
+                    .count()
+            })
+            .collect();
+        let diag = super::grains::diagnose_pairs(p, CONTACT_TOLERANCE_REL, |visit| {
+            for (i, j, d) in found {
+                visit(i, j, d);
+            }
+        });
+        (diag, backbone_of(&neighbours, &walls, min_contacts))
+    } else {
+        (
+            diagnose(p, CONTACT_TOLERANCE_REL),
+            backbone(p, CONTACT_TOLERANCE_REL, min_contacts),
+        )
+    };
     let d_max = 2.0 * p.spheres.iter().map(|s| s.radius).fold(0.0, f64::max);
     let (lo, hi) = (
         p.box_min.map(|x| x + 2.0 * d_max),
@@ -587,22 +655,14 @@ pub fn jamming(p: &Packing, density: f64, frictional: bool) -> Jamming {
             .sum();
         inside / (0..3).map(|k| hi[k] - lo[k]).product::<f64>()
     });
-    Jamming {
+    Ok(Jamming {
         phi_j: diag.volume_fraction_corrected,
         phi_j_central: central,
         central_cube_um: edge.max(0.0),
         coordination: diag.coordination,
-        backbone: backbone(
-            p,
-            CONTACT_TOLERANCE_REL,
-            if frictional {
-                FRICTIONAL_RATTLER_BELOW
-            } else {
-                RATTLER_BELOW
-            },
-        ),
+        backbone,
         water_cement: wc_from_volume_fraction(diag.volume_fraction_corrected, density),
-    }
+    })
 }
 
 /// Frictionless adaptive wall travel per step, in r_min, at φ for target φ_t (before the feedback factor).
@@ -659,6 +719,32 @@ pub fn compact_around(
         rows,
         None,
         None,
+        None,
+    )
+}
+
+/// [`compact`] of convex grains of the library `shapes` (None: spheres; see [`super::sim`], "Convex
+/// grains"): the dilute start is the exact RSA of the grains ([`crate::methods::rsa::pack_shaped`]).
+pub fn compact_shaped(
+    diameters: &[f64],
+    edge: Option<f64>,
+    seed: u64,
+    settings: &CompactionParams,
+    density_g_cm3: f64,
+    rows: &mut Vec<StepRow>,
+    shapes: Option<&[Polyhedron]>,
+) -> Result<DynamicRun> {
+    compact_checkpointed(
+        diameters,
+        edge,
+        None,
+        seed,
+        settings,
+        density_g_cm3,
+        rows,
+        None,
+        None,
+        shapes,
     )
 }
 
@@ -704,6 +790,7 @@ fn compact_checkpointed(
     rows: &mut Vec<StepRow>,
     mut checkpoints: Option<&mut Checkpoints>,
     resume: Option<Saved<Sim, ChaCha8Rng, Vec<StepRow>>>,
+    shapes: Option<&[Polyhedron]>,
 ) -> Result<DynamicRun> {
     let v_grain = grain.map_or(0.0, |r| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3));
     let mut started = std::time::Instant::now();
@@ -733,7 +820,8 @@ fn compact_checkpointed(
     let grain = grain.map(|r| Grain::centred([-h0; 3], [h0; 3], r));
     let mu = settings.dynamics.friction;
     let mu_compression = settings.compaction_friction.unwrap_or(mu);
-    let lock = mu == 0.0 && mu_compression == 0.0;
+    // Grains always turn (normal forces off their centroid).
+    let lock = mu == 0.0 && mu_compression == 0.0 && shapes.is_none();
     // A compaction to "jammed" keeps the compression's friction in its hold: φ_J is that friction's.
     let mu_hold = if to_jam { mu_compression } else { mu };
     let dt = settings.dynamics.dt.expect("compaction always has dt");
@@ -752,6 +840,7 @@ fn compact_checkpointed(
             density_g_cm3,
             lock,
             mu_compression,
+            shapes,
         )?,
     };
     let Saved {
@@ -929,6 +1018,9 @@ fn compact_checkpointed(
                 centre: [h_target; 3],
                 ..g
             };
+            if sim.shaped() {
+                return sim.grain_reach_into_ball(&packing, g.centre, g.radius);
+            }
             packing
                 .spheres
                 .iter()
@@ -1049,7 +1141,7 @@ fn compact_checkpointed(
                     && worst <= settings.dynamics.max_overlap
                 {
                     // The step checks see rapier's tracked pairs; the export is checked over all pairs.
-                    let exact = diagnose(&packing, CONTACT_TOLERANCE_REL);
+                    let exact = sim.diagnose_export(&packing, CONTACT_TOLERANCE_REL)?;
                     let worst = exact
                         .max_overlap_rel
                         .max(exact.max_wall_penetration_rel)
@@ -1183,8 +1275,9 @@ fn start(
     density_g_cm3: f64,
     lock: bool,
     mu_compression: f64,
+    shapes: Option<&[Polyhedron]>,
 ) -> Result<Saved<Sim, ChaCha8Rng, Vec<StepRow>>> {
-    let start = crate::methods::rsa::pack_around(
+    let start = crate::methods::rsa::pack_shaped(
         diameters,
         [-h0; 3],
         [h0; 3],
@@ -1192,10 +1285,18 @@ fn start(
         seed,
         crate::methods::rsa::DEFAULT_MAX_ATTEMPTS,
         &Progress::hidden(),
+        shapes,
     )?
     .packing;
     let dt = settings.dynamics.dt.expect("compaction always has dt");
-    let mut sim = Sim::new("compaction", &start.spheres, &settings.dynamics, dt, lock);
+    let mut sim = Sim::with_grains(
+        "compaction",
+        &start.spheres,
+        start.grains.as_ref(),
+        &settings.dynamics,
+        dt,
+        lock,
+    )?;
     let mut friction_now = 0.0;
     for axis in 0..3 {
         for sign in [-1.0, 1.0] {
@@ -1230,7 +1331,8 @@ fn start(
         let b = &mut sim.world.bodies[h];
         b.set_linvel(Vector::from_array(dir.map(|x| (x * v0) as f32)), true);
         if !lock {
-            let w = v0 / sim.radii[i];
+            // For a grain, ω·R ≤ v0 (R its bounding radius), so no vertex starts faster than 2 v0.
+            let w = v0 / sim.reach.get(i).copied().unwrap_or(sim.radii[i]);
             b.set_angvel(Vector::from_array(wdir.map(|x| (x * w) as f32)), true);
         }
     }
@@ -1362,7 +1464,7 @@ mod tests {
             let diag = diagnose(&run.packing, 0.0);
             assert!(diag.max_overlap_rel <= 0.01 && diag.max_wall_penetration_rel <= 0.01);
             assert_eq!(run.manifest["friction_during_compression"], mu);
-            let j = jamming(&run.packing, 3.1, mu > 0.0);
+            let j = jamming(&run.packing, 3.1, mu > 0.0).unwrap();
             (j.phi_j, j.backbone.coordination)
         };
         let (phi0, z0) = jam(0.0);

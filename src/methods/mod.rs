@@ -23,6 +23,7 @@ pub mod attraction;
 pub mod checkpoint;
 pub mod compaction;
 pub mod file;
+pub mod grains;
 pub mod lammps_engine;
 pub mod rsa;
 pub mod settle;

@@ -16,6 +16,17 @@
 //! Randomness: one ChaCha8 stream (stream 1 of the scene seed), consumed in a fixed order, so the packing
 //! is the same bit for bit on every machine and thread count.
 //!
+//! **Convex grains** ([`pack_shaped`] with a shape library): particle i of equivalent-volume diameter dᵢ
+//! (the PSD's) takes a shape of the library and, at every attempt, a new uniformly random orientation with
+//! its random centre (both from the pose stream of [`super::grains`]; the centres from stream 1 as for
+//! spheres). An attempt is rejected when a vertex lies outside the box, when the grain intersects an
+//! earlier one (exact convex–convex test, parry's `intersection_test` on the two convex polyhedra, for the
+//! candidates whose bounding spheres overlap), or when it intersects the grain of `[interface]` (parry's
+//! ball–polyhedron test). The centres are drawn in the box shrunk by the inradius, which no placement can
+//! come nearer a wall. Redrawing the orientation with the position is the RSA of anisotropic particles
+//! (e.g. Sherwood, J. Phys. A 30, L839, 1997, for ellipsoids): near a wall the accepted grains lie flatter
+//! than uniform, as a real suspension's do.
+//!
 //! As `pack.method = "rsa"` (the default when a scene has no `[pack]`) it fills the cube of `[mix]` and
 //! writes `rsa_attempts.csv` (columns `order`, `id`, `d_um`, `attempts`, `volume_fraction`: the positions
 //! tried for each sphere in placement order and φ once it was placed).
@@ -34,7 +45,8 @@ use crate::base::io::write_atomic;
 use crate::base::progress::Progress;
 use crate::geometry::grid::CellGrid;
 use crate::geometry::interface::Grain;
-use crate::geometry::packing::{Packing, Sphere};
+use crate::geometry::packing::{Grains, Packing, Pose, Sphere};
+use crate::geometry::polyhedron::Polyhedron;
 use crate::scene::{LoadedScene, MixUse};
 
 /// The ChaCha stream RSA draws its positions from.
@@ -84,13 +96,26 @@ impl Method for Rsa {
     }
 
     fn pack(&self, table: &toml::Table, l: &LoadedScene, out: &Path) -> Result<Packed> {
+        self.pack_with(table, l, out, None)
+    }
+}
+
+impl Rsa {
+    /// [`Method::pack`] with the scene's shape library (None: spheres).
+    pub fn pack_with(
+        &self,
+        table: &toml::Table,
+        l: &LoadedScene,
+        out: &Path,
+        shapes: Option<&[Polyhedron]>,
+    ) -> Result<Packed> {
         let p: RsaParams = params(self, table, l)?;
         let mix = l.sample_mix()?;
         let grain = l
             .grain_radius()
             .map(|r| Grain::centred(mix.box_min, mix.box_max, r));
         let progress = Progress::new("rsa", mix.diameters.len() as u64);
-        let result = pack_around(
+        let result = pack_shaped(
             &mix.diameters,
             mix.box_min,
             mix.box_max,
@@ -98,6 +123,7 @@ impl Method for Rsa {
             l.seed(),
             p.max_attempts,
             &progress,
+            shapes,
         );
         progress.finish();
         let result = result?;
@@ -271,6 +297,168 @@ pub fn pack_around(
             box_max,
             spheres,
             grains: None,
+        },
+        attempts,
+    })
+}
+
+/// [`pack_around`] with convex grains of the library `shapes` (see the module doc); None: spheres, exactly
+/// as [`pack_around`].
+#[allow(clippy::too_many_arguments)]
+pub fn pack_shaped(
+    diameters: &[f64],
+    box_min: [f64; 3],
+    box_max: [f64; 3],
+    grain: Option<&Grain>,
+    seed: u64,
+    max_attempts: u64,
+    progress: &Progress,
+    shapes: Option<&[Polyhedron]>,
+) -> Result<RsaResult> {
+    let Some(shapes) = shapes else {
+        return pack_around(
+            diameters,
+            box_min,
+            box_max,
+            grain,
+            seed,
+            max_attempts,
+            progress,
+        );
+    };
+    use super::grains::{self, PoseSampler};
+    let mut order: Vec<usize> = (0..diameters.len()).collect();
+    order.sort_by(|&a, &b| diameters[b].total_cmp(&diameters[a]).then(a.cmp(&b)));
+    let box_volume: f64 =
+        (0..3).map(|k| box_max[k] - box_min[k]).product::<f64>() - grain.map_or(0.0, Grain::volume);
+    let target_fraction = diameters
+        .iter()
+        .map(|&d| Sphere::volume_of_diameter(d))
+        .sum::<f64>()
+        / box_volume;
+    let bound: Vec<f64> = shapes.iter().map(grains::bounding_radius).collect();
+    let inner: Vec<f64> = shapes.iter().map(grains::inradius).collect();
+    let r_min = diameters.iter().cloned().fold(f64::INFINITY, f64::min) / 2.0;
+    let b_min = bound.iter().copied().fold(f64::INFINITY, f64::min);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(RSA_STREAM);
+    let mut poses = PoseSampler::new(seed, shapes.len());
+    let mut grid = CellGrid::new(box_min, box_max, 4.0 * r_min * b_min);
+    let interface = grain.map(|g| parry3d::shape::Ball::new(g.radius as f32));
+    let mut spheres: Vec<Sphere> = Vec::with_capacity(diameters.len());
+    let mut placed_poses: Vec<Pose> = Vec::with_capacity(diameters.len());
+    let mut bodies: Vec<(parry3d::shape::ConvexPolyhedron, parry3d::math::Rotation)> =
+        Vec::with_capacity(diameters.len());
+    let mut reach: Vec<f64> = Vec::with_capacity(diameters.len());
+    let mut stamp = vec![u32::MAX; diameters.len()];
+    let mut attempts = Vec::with_capacity(diameters.len());
+    let mut solid = 0.0;
+    let mut query = 0u32;
+    for (placed, &index) in order.iter().enumerate() {
+        let r = diameters[index] / 2.0;
+        let shape = poses.shape();
+        let s = shape as usize;
+        let (big, small) = (2.0 * r * bound[s], 2.0 * r * inner[s]);
+        let hull = grains::hull(&shapes[s], r)?;
+        let lo = [0, 1, 2].map(|k| box_min[k] + small);
+        let hi = [0, 1, 2].map(|k| box_max[k] - small);
+        if (0..3).any(|k| hi[k] < lo[k]) {
+            return Err(Error::Run {
+                stage: "rsa",
+                message: format!(
+                    "a grain of d = {} µm does not fit in the box {box_min:?}–{box_max:?} µm",
+                    diameters[index]
+                ),
+            });
+        }
+        let mut tries = 0;
+        let (center, q) = loop {
+            if tries == max_attempts {
+                return Err(Error::RsaJammed {
+                    reached_fraction: solid / box_volume,
+                    attempts: tries,
+                    placed,
+                    total: diameters.len(),
+                    diameter_um: diameters[index],
+                    target_fraction,
+                });
+            }
+            tries += 1;
+            let c = [0, 1, 2].map(|k| {
+                if hi[k] > lo[k] {
+                    rng.random_range(lo[k]..hi[k])
+                } else {
+                    lo[k]
+                }
+            });
+            let q = poses.orientation();
+            // Every vertex inside the box (only when the bounding sphere is not).
+            if (0..3).any(|k| c[k] - big < box_min[k] || c[k] + big > box_max[k])
+                && shapes[s]
+                    .world_vertices(c, r, q)
+                    .iter()
+                    .any(|v| (0..3).any(|k| v[k] < box_min[k] || v[k] > box_max[k]))
+            {
+                continue;
+            }
+            let rot = grains::rotation(q);
+            if let (Some(g), Some(ball)) = (grain, &interface) {
+                let d: f64 = (0..3).map(|k| (c[k] - g.centre[k]).powi(2)).sum::<f64>().sqrt();
+                if d < g.radius + big
+                    && grains::intersect(
+                        g.centre,
+                        parry3d::math::Rotation::IDENTITY,
+                        ball,
+                        c,
+                        rot,
+                        &hull,
+                    )
+                {
+                    continue;
+                }
+            }
+            let mut free = true;
+            query = query.wrapping_add(1);
+            grid.neighbours(c, big, query, &mut stamp, |j| {
+                let j = j as usize;
+                if !free {
+                    return;
+                }
+                let o: &Sphere = &spheres[j];
+                let d2: f64 = (0..3).map(|k| (o.center[k] - c[k]).powi(2)).sum();
+                if d2 < (reach[j] + big).powi(2) {
+                    let (h, rj) = &bodies[j];
+                    if grains::intersect(o.center, *rj, h, c, rot, &hull) {
+                        free = false;
+                    }
+                }
+            });
+            if free {
+                break (c, q);
+            }
+        };
+        grid.insert(spheres.len() as u32, center, big);
+        spheres.push(Sphere {
+            id: index as u64,
+            center,
+            radius: r,
+        });
+        placed_poses.push(Pose { shape, q });
+        bodies.push((hull, grains::rotation(q)));
+        reach.push(big);
+        attempts.push(tries);
+        solid += Sphere::volume_of_diameter(diameters[index]);
+        progress.inc(1);
+    }
+    Ok(RsaResult {
+        packing: Packing {
+            box_min,
+            box_max,
+            spheres,
+            grains: Some(Grains {
+                shapes: shapes.to_vec(),
+                poses: placed_poses,
+            }),
         },
         attempts,
     })

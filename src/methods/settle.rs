@@ -17,6 +17,11 @@
 //! not meet its tolerances within [`MAX_HOLD_STEPS`] steps. `compaction.csv` (the bed height in
 //! `box_edge_um`) is written in every case. `[pack.attraction]` ([`super::attraction`]) adds an attraction
 //! between the grains; the manifest then gives its granular Bond number.
+//!
+//! **Convex grains** ([`settle_shaped`] with a shape library; [`super::sim`], "Convex grains"): the dilute
+//! start is the exact RSA of the grains ([`dilute_start_shaped`]), the bed height is the highest vertex, and
+//! the bulk volume fraction counts each grain by the slab volume of its equivalent-volume sphere (the exact
+//! slab volume of a polyhedron is not used here, so it is an estimate for grains).
 
 use std::path::Path;
 
@@ -31,9 +36,10 @@ use super::sim::{
 use super::{Method, Packed, refuse_unknown, to_table};
 use crate::base::error::{Error, Result};
 use crate::base::progress::Progress;
-use crate::geometry::contacts::{CONTACT_TOLERANCE_REL, diagnose};
+use crate::geometry::contacts::CONTACT_TOLERANCE_REL;
 use crate::geometry::interface::slab_volume;
 use crate::geometry::packing::{Packing, Sphere};
+use crate::geometry::polyhedron::Polyhedron;
 use crate::scene::quality::Presets;
 use crate::scene::{LoadedScene, MixUse};
 
@@ -127,16 +133,31 @@ impl Method for Settle {
     }
 
     fn pack(&self, table: &toml::Table, l: &LoadedScene, out: &Path) -> Result<Packed> {
+        self.pack_with(table, l, out, None)
+    }
+}
+
+impl Settle {
+    /// [`Method::pack`] with the scene's shape library (None: spheres).
+    pub fn pack_with(
+        &self,
+        table: &toml::Table,
+        l: &LoadedScene,
+        out: &Path,
+        shapes: Option<&[Polyhedron]>,
+    ) -> Result<Packed> {
         let p = SettleParams::read(table, l)?;
+        super::compaction::refuse_attraction_with_shapes(&p.dynamics, shapes, l)?;
         let diameters = l.psd()?.sample(l.mix()?.particles);
         let mut rows = Vec::new();
-        let run = settle(
+        let run = settle_shaped(
             &diameters,
             p.box_um,
             l.seed(),
             &p.dynamics,
             l.scene.cement.density_g_cm3,
             &mut rows,
+            shapes,
         );
         write_rows(&out.join("compaction.csv"), &rows)?;
         let run = run.map_err(|e| note_attraction(&p.dynamics, e))?;
@@ -159,9 +180,23 @@ pub fn settle(
     density_g_cm3: f64,
     rows: &mut Vec<StepRow>,
 ) -> Result<DynamicRun> {
+    settle_shaped(diameters, b, seed, settings, density_g_cm3, rows, None)
+}
+
+/// [`settle`] of convex grains of the library `shapes` (None: spheres; see the module doc).
+pub fn settle_shaped(
+    diameters: &[f64],
+    b: [f64; 3],
+    seed: u64,
+    settings: &Dynamics,
+    density_g_cm3: f64,
+    rows: &mut Vec<StepRow>,
+    shapes: Option<&[Polyhedron]>,
+) -> Result<DynamicRun> {
     let started = std::time::Instant::now();
-    let start = dilute_start(diameters, b, seed)?;
-    let lock = settings.friction == 0.0;
+    let start = dilute_start_shaped(diameters, b, seed, shapes)?;
+    // Grains always turn (normal forces off their centroid).
+    let lock = settings.friction == 0.0 && shapes.is_none();
     let r_min = diameters.iter().cloned().fold(f64::INFINITY, f64::min) / 2.0;
     let d_max = diameters.iter().cloned().fold(0.0, f64::max);
     let g: f64 = settings.gravity().iter().map(|x| x * x).sum::<f64>().sqrt();
@@ -172,7 +207,14 @@ pub fn settle(
             DEFAULT_DT
         }
     });
-    let mut sim = Sim::new("settle", &start.spheres, settings, dt, lock);
+    let mut sim = Sim::with_grains(
+        "settle",
+        &start.spheres,
+        start.grains.as_ref(),
+        settings,
+        dt,
+        lock,
+    )?;
     sim.stiffen_contacts(SETTLE_CONTACT_STIFFENING);
     sim.set_friction(settings.friction);
     sim.set_attraction(settings, density_g_cm3);
@@ -229,13 +271,17 @@ pub fn settle(
             if worst > settings.max_overlap {
                 return None;
             }
-            let e = diagnose(&packing, CONTACT_TOLERANCE_REL);
-            (e.max_overlap_rel.max(e.max_wall_penetration_rel) <= settings.max_overlap).then_some(e)
+            let e = sim.diagnose_export(&packing, CONTACT_TOLERANCE_REL);
+            e.map(|e| {
+                (e.max_overlap_rel.max(e.max_wall_penetration_rel) <= settings.max_overlap)
+                    .then_some(e)
+            })
+            .transpose()
         };
         match rest {
             None if time >= fall_time && still => {
                 if let Some(e) = done(worst) {
-                    break e;
+                    break e?;
                 }
                 // The load of the bed keeps contacts pressed (soft contacts carry it by overlapping):
                 // relax the overlaps of the settled structure with gravity off, every sphere set at rest
@@ -244,7 +290,7 @@ pub fn settle(
                 sim.world.gravity = Vector::ZERO;
             }
             None => {}
-            Some(_) if let Some(e) = done(worst) => break e,
+            Some(_) if let Some(e) = done(worst) => break e?,
             Some(s0) if step - s0 > MAX_HOLD_STEPS => {
                 return Err(fail(
                     "settle",
@@ -309,8 +355,19 @@ pub fn settle(
     Ok(DynamicRun { packing, manifest })
 }
 
-/// Height of the bed: the highest sphere top, µm.
+/// Height of the bed: the highest sphere top (with convex grains, the highest vertex), µm.
 fn bed_height(p: &Packing) -> f64 {
+    if let Some(g) = &p.grains {
+        return p
+            .spheres
+            .iter()
+            .zip(&g.poses)
+            .flat_map(|(s, pose)| {
+                g.shapes[pose.shape as usize].world_vertices(s.center, s.radius, pose.q)
+            })
+            .map(|v| v[2])
+            .fold(0.0, f64::max);
+    }
     p.spheres
         .iter()
         .map(|s| s.center[2] + s.radius)
@@ -320,6 +377,17 @@ fn bed_height(p: &Packing) -> f64 {
 /// The dilute start of a pour: the spheres of `diameters` placed without overlap (RSA, `seed`) in the box
 /// [0, b]; refused when they would fill more than φ = 0.3 of it (the box must be tall enough to pour from).
 pub fn dilute_start(diameters: &[f64], b: [f64; 3], seed: u64) -> Result<Packing> {
+    dilute_start_shaped(diameters, b, seed, None)
+}
+
+/// [`dilute_start`] of convex grains of the library `shapes` (None: spheres): their exact RSA
+/// ([`crate::methods::rsa::pack_shaped`]), φ counted with their volumes.
+pub fn dilute_start_shaped(
+    diameters: &[f64],
+    b: [f64; 3],
+    seed: u64,
+    shapes: Option<&[Polyhedron]>,
+) -> Result<Packing> {
     let solid: f64 = diameters
         .iter()
         .map(|&d| Sphere::volume_of_diameter(d))
@@ -333,13 +401,15 @@ pub fn dilute_start(diameters: &[f64], b: [f64; 3], seed: u64) -> Result<Packing
             ),
         });
     }
-    let start = crate::methods::rsa::pack(
+    let start = crate::methods::rsa::pack_shaped(
         diameters,
         [0.0; 3],
         b,
+        None,
         seed,
         crate::methods::rsa::DEFAULT_MAX_ATTEMPTS,
         &Progress::hidden(),
+        shapes,
     )?
     .packing;
     Ok(start)
@@ -348,6 +418,7 @@ pub fn dilute_start(diameters: &[f64], b: [f64; 3], seed: u64) -> Result<Packing
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::contacts::diagnose;
 
     #[test]
     fn settling_under_gravity_fills_the_floor() {

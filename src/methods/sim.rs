@@ -39,6 +39,22 @@
 //! that is still too long (the halvings since the last return to the scene's dt count, not those of the whole
 //! run, which go to the manifest as `dt_halvings`: a long run with many brief speed-ups is not unstable). Rapier runs
 //! serially, so the result is the same for any `--threads`.
+//!
+//! **Convex grains** ([`Sim::with_grains`], a packing whose [`Packing::grains`] is set): each particle is a
+//! rapier convex-hull collider of its body-frame vertices scaled by 2r (single precision), on a body placed
+//! at its centroid with its pose's rotation; rotations are always integrated (a frictionless grain turns
+//! under normal forces that miss its centroid). Its mass properties are set explicitly from the exact
+//! polyhedron ([`crate::geometry::polyhedron::Polyhedron::mass_properties`]): the centre of mass at the body
+//! origin (the centroid), mass 1 ("uniform") or its volume (π/6)(2r)³ ("physical", density 1), and the
+//! principal inertia of the body frame (which is principal by construction), I = I₁·(2r)⁵·ρ with I₁ the
+//! inertia of the unit shape at density 1 and ρ = 1/V for uniform masses. The hulls are sharp, not rounded
+//! (rapier's round shapes leave the border out of their mass properties; none was needed here). The time-step
+//! rule bounds the fastest vertex, |v| + |ω|·R with R = 2r·max|v| the bounding radius. The overlap checks
+//! during a run read the contact depths rapier's narrow phase computed for the step (the deepest point
+//! `dist` of each pair's contact manifolds, relative to the smaller equivalent radius) and the vertices'
+//! reach past the walls ([`super::grains::diagnose_pairs`]); an export is checked exactly over all pairs
+//! ([`super::grains::diagnose`]). The packing comes back with each particle's pose: rapier's final rotation,
+//! renormalised, as [w, x, y, z] with w ≥ 0.
 
 use std::io::Write;
 use std::path::Path;
@@ -51,7 +67,8 @@ use super::attraction::{Attraction, Law};
 use crate::base::error::{Error, Result};
 use crate::base::io::write_atomic;
 use crate::geometry::contacts::{Diagnostics, diagnose_pairs};
-use crate::geometry::packing::{Packing, Sphere};
+use crate::geometry::packing::{Grains, Packing, Sphere};
+use crate::geometry::polyhedron::Polyhedron;
 use crate::scene::LoadedScene;
 use crate::scene::quality::{Knob, V, knob};
 
@@ -342,6 +359,12 @@ pub(super) struct Sim {
     /// The affine velocity field of the current step, one entry per sphere (empty without a strain).
     #[serde(skip)]
     affine_field: Vec<Vector>,
+    /// The shape library of a packing of convex grains (empty: spheres).
+    pub(super) shapes: Vec<Polyhedron>,
+    /// Body i's shape, an index into `shapes` (empty: spheres).
+    pub(super) shape_of: Vec<u32>,
+    /// Body i's bounding radius 2r·max|v|, µm (empty: spheres).
+    pub(super) reach: Vec<f64>,
 }
 
 /// The indices of `spheres` in Z-order (Morton order) of their centres, 21 bits per axis over the centres'
@@ -452,6 +475,8 @@ pub(super) struct StepState {
 }
 
 impl Sim {
+    /// A world of spheres (the tests' shorthand for [`Sim::with_grains`] without grains).
+    #[cfg(test)]
     pub(super) fn new(
         method: &'static str,
         spheres: &[Sphere],
@@ -459,6 +484,21 @@ impl Sim {
         dt: f64,
         lock_rotations: bool,
     ) -> Sim {
+        Sim::with_grains(method, spheres, None, settings, dt, lock_rotations)
+            .expect("a world of spheres always builds")
+    }
+
+    /// A world of the particles `spheres`, convex grains when `grains` gives their shapes and poses (in the
+    /// order of `spheres`; see the module doc), rotations locked only for spheres with `lock_rotations`.
+    /// An error when a grain's hull degenerates in single precision.
+    pub(super) fn with_grains(
+        method: &'static str,
+        spheres: &[Sphere],
+        grains: Option<&Grains>,
+        settings: &Dynamics,
+        dt: f64,
+        lock_rotations: bool,
+    ) -> Result<Sim> {
         let r_min = spheres
             .iter()
             .map(|s| s.radius)
@@ -498,6 +538,9 @@ impl Sim {
             contact_stiffening: 1.0,
             order: Vec::new(),
             affine_field: Vec::new(),
+            shapes: grains.map_or(Vec::new(), |g| g.shapes.clone()),
+            shape_of: Vec::new(),
+            reach: Vec::new(),
         };
         if cfg!(feature = "profile") {
             sim.world.physics_pipeline.counters.enable();
@@ -507,25 +550,56 @@ impl Sim {
         for &index in &sim.order {
             let s = &spheres[index];
             let c = s.center;
+            let translation = Vector::new(c[0] as f32, c[1] as f32, c[2] as f32);
             let mut b = RigidBodyBuilder::dynamic()
-                .translation(Vector::new(c[0] as f32, c[1] as f32, c[2] as f32))
+                .translation(translation)
                 .linear_damping(settings.linear_damping as f32)
                 .angular_damping(settings.angular_damping as f32)
                 .can_sleep(false)
                 .ccd_enabled(false);
-            if lock_rotations {
-                b = b.lock_rotations();
-            }
+            let model = settings.mass_model.expect("resolved by the method");
+            let collider = match grains {
+                None => {
+                    if lock_rotations {
+                        b = b.lock_rotations();
+                    }
+                    let collider = ColliderBuilder::ball(s.radius as f32);
+                    match model {
+                        MassModel::Uniform => collider.mass(1.0),
+                        MassModel::Physical => collider.density(1.0),
+                    }
+                }
+                Some(g) => {
+                    let pose = g.poses[index];
+                    let shape = &g.shapes[pose.shape as usize];
+                    b = b.pose(rapier3d::math::Pose::from_parts(
+                        translation,
+                        super::grains::rotation(pose.q),
+                    ));
+                    sim.shape_of.push(pose.shape);
+                    sim.reach
+                        .push(2.0 * s.radius * super::grains::bounding_radius(shape));
+                    ColliderBuilder::convex_hull(&super::grains::scaled_points(shape, s.radius))
+                        .ok_or_else(|| {
+                            fail(
+                                method,
+                                0,
+                                format!(
+                                    "grain {} (d = {:.4} µm) has a degenerate hull in single precision",
+                                    s.id,
+                                    2.0 * s.radius
+                                ),
+                            )
+                        })?
+                        .mass_properties(grain_mass(shape, s.radius, model))
+                }
+            };
             let h = sim.world.bodies.insert(b);
             // user_data: the sphere's input index + 1 (walls and a grain keep 0), for [`Sim::diagnose`].
-            let collider = ColliderBuilder::ball(s.radius as f32)
+            let collider = collider
                 .user_data(index as u128 + 1)
                 .friction(0.0)
                 .restitution(settings.restitution as f32);
-            let collider = match settings.mass_model.expect("resolved by the method") {
-                MassModel::Uniform => collider.mass(1.0),
-                MassModel::Physical => collider.density(1.0),
-            };
             let ch = sim
                 .world
                 .colliders
@@ -536,7 +610,12 @@ impl Sim {
             sim.radii.push(s.radius);
             sim.ids.push(s.id);
         }
-        sim
+        Ok(sim)
+    }
+
+    /// Whether the particles are convex grains.
+    pub(super) fn shaped(&self) -> bool {
+        !self.shape_of.is_empty()
     }
 
     /// Makes a simulation read back from a checkpoint ([`super::checkpoint`]) ready to step, for `method`.
@@ -910,11 +989,22 @@ impl Sim {
     /// towards `dt_max` while they move less than r_min/5. A method that moves its walls by a travel per
     /// step of dt calls it first, with the walls' speed set, so that the walls' travel follows the rule.
     pub(super) fn time_step_rule(&mut self, step: u64, dt_max: f64) -> Result<()> {
-        let vmax = self
-            .balls
-            .iter()
-            .map(|&h| self.world.bodies[h].linvel().length() as f64)
-            .fold(self.wall_speed, f64::max);
+        let vmax = if self.shaped() {
+            // The fastest vertex: |v| + |ω|·R.
+            self.balls
+                .iter()
+                .zip(&self.reach)
+                .map(|(&h, &reach)| {
+                    let b = &self.world.bodies[h];
+                    b.linvel().length() as f64 + b.angvel().length() as f64 * reach
+                })
+                .fold(self.wall_speed, f64::max)
+        } else {
+            self.balls
+                .iter()
+                .map(|&h| self.world.bodies[h].linvel().length() as f64)
+                .fold(self.wall_speed, f64::max)
+        };
         while vmax * self.dt > 0.5 * self.r_min {
             if self.dt_depth == MAX_DT_HALVINGS {
                 return Err(fail(self.method, step, self.unstable(vmax, dt_max)));
@@ -1118,7 +1208,31 @@ impl Sim {
     /// 0.3 r_min (a pair closing faster than that in one step is found a step later). Linear in the
     /// tracked pairs, without the cell grid of [`diagnose`]; the distances are the positions'. An export
     /// is checked with [`diagnose`] over all pairs.
+    ///
+    /// With convex grains the pairs' overlaps are the contact depths rapier computed in the step's narrow
+    /// phase (the deepest point of each pair's manifolds), and the walls' the vertices' reach past them.
     pub(super) fn diagnose(&self, packing: &Packing, tolerance_rel: f64) -> Diagnostics {
+        if self.shaped() {
+            return super::grains::diagnose_pairs(packing, tolerance_rel, |visit| {
+                for pair in self.world.narrow_phase.contact_pairs() {
+                    let a = self.world.colliders[pair.collider1].user_data;
+                    let b = self.world.colliders[pair.collider2].user_data;
+                    if a == 0 || b == 0 {
+                        continue;
+                    }
+                    let dist = pair
+                        .manifolds()
+                        .iter()
+                        .flat_map(|m| m.points.iter())
+                        .map(|p| p.dist)
+                        .fold(f32::INFINITY, f32::min);
+                    if dist.is_finite() {
+                        let (i, j) = ((a - 1) as usize, (b - 1) as usize);
+                        visit(i.min(j), i.max(j), dist as f64);
+                    }
+                }
+            });
+        }
         diagnose_pairs(packing, tolerance_rel, |visit| {
             let spheres = &packing.spheres;
             for pair in self.world.narrow_phase.contact_pairs() {
@@ -1137,7 +1251,54 @@ impl Sim {
         })
     }
 
-    /// The spheres as a packing in the box [lo, hi] shifted by `offset`, in the order they were given.
+    /// The diagnostics of an export, over all pairs: [`crate::geometry::contacts::diagnose`] for spheres,
+    /// [`super::grains::diagnose`] (parry's exact contacts) for convex grains.
+    pub(super) fn diagnose_export(&self, packing: &Packing, tolerance_rel: f64) -> Result<Diagnostics> {
+        if self.shaped() {
+            super::grains::diagnose(packing, tolerance_rel)
+        } else {
+            Ok(crate::geometry::contacts::diagnose(packing, tolerance_rel))
+        }
+    }
+
+    /// The deepest reach of a grain of `packing` (this simulation's, in input order) into the ball of
+    /// `radius` at `centre` (µm, the packing's frame), relative to the grain's equivalent radius (parry's
+    /// exact contact; 0 when none touches it).
+    pub(super) fn grain_reach_into_ball(
+        &self,
+        packing: &Packing,
+        centre: [f64; 3],
+        radius: f64,
+    ) -> f64 {
+        let ball = parry3d::shape::Ball::new(radius as f32);
+        let mut worst = 0.0f64;
+        for (i, &h) in self.balls.iter().enumerate() {
+            let s = &packing.spheres[self.order[i]];
+            let d = (0..3)
+                .map(|k| (s.center[k] - centre[k]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            if d >= radius + self.reach[i] {
+                continue;
+            }
+            let collider = &self.world.colliders[self.colliders[i]];
+            if let Some(dist) = super::grains::signed_distance(
+                centre,
+                rapier3d::math::Rotation::IDENTITY,
+                &ball,
+                s.center,
+                *self.world.bodies[h].rotation(),
+                collider.shape(),
+                0.0,
+            ) {
+                worst = worst.max(-dist / s.radius);
+            }
+        }
+        worst
+    }
+
+    /// The spheres as a packing in the box [lo, hi] shifted by `offset`, in the order they were given (with
+    /// convex grains, each with its pose as rapier has turned it).
     pub(super) fn packing(&self, lo: [f64; 3], hi: [f64; 3], offset: [f64; 3]) -> Packing {
         let mut spheres = vec![
             Sphere {
@@ -1155,13 +1316,56 @@ impl Sim {
                 radius: self.radii[i],
             };
         }
+        let grains = self.shaped().then(|| {
+            let mut poses = vec![
+                crate::geometry::packing::Pose {
+                    shape: 0,
+                    q: [1.0, 0.0, 0.0, 0.0]
+                };
+                self.balls.len()
+            ];
+            for (i, &h) in self.balls.iter().enumerate() {
+                poses[self.order[i]] = crate::geometry::packing::Pose {
+                    shape: self.shape_of[i],
+                    q: super::grains::quaternion(*self.world.bodies[h].rotation()),
+                };
+            }
+            Grains {
+                shapes: self.shapes.clone(),
+                poses,
+            }
+        });
         Packing {
             box_min: [0, 1, 2].map(|k| lo[k] + offset[k]),
             box_max: [0, 1, 2].map(|k| hi[k] + offset[k]),
             spheres,
-            grains: None,
+            grains,
         }
     }
+}
+
+/// rapier's mass properties of the body-frame `shape` at equivalent-volume radius `r` (µm) under `model`
+/// (see the module doc): centre of mass at the body origin, mass 1 or the volume, principal inertia
+/// I₁·(2r)⁵·ρ.
+pub(super) fn grain_mass(shape: &Polyhedron, r: f64, model: MassModel) -> MassProperties {
+    let m = shape.mass_properties();
+    let i = m.inertia();
+    let scale = 2.0 * r;
+    let volume = m.volume * scale.powi(3);
+    let (mass, density) = match model {
+        MassModel::Uniform => (1.0, 1.0 / volume),
+        MassModel::Physical => (volume, 1.0),
+    };
+    let k = scale.powi(5) * density;
+    MassProperties::new(
+        Vector::ZERO,
+        mass as f32,
+        Vector::new(
+            (i[0][0] * k) as f32,
+            (i[1][1] * k) as f32,
+            (i[2][2] * k) as f32,
+        ),
+    )
 }
 
 /// The overlap (relative to the smaller radius) beyond which an attraction overpowers the contact solver.
