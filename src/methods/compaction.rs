@@ -1650,6 +1650,85 @@ mod tests {
         assert!(e.to_string().contains("jammed at the target"), "{e}");
     }
 
+    use crate::geometry::polyhedron::Polyhedron;
+    use crate::methods::grains::tests::{ellipsoid, worst_overlaps};
+
+    /// Compacts convex grains of `shapes` to φ and checks the export with parry over all pairs: no pair
+    /// penetrating beyond max_overlap of the smaller equivalent radius, no vertex beyond it past a wall, the
+    /// target box (hence φ) reached, finite unit poses.
+    fn compact_grains_ok(d: &[f64], phi: f64, s: &CompactionParams, shapes: &[Polyhedron]) -> DynamicRun {
+        let mut rows = Vec::new();
+        let edge = edge_for(d, phi);
+        let run = compact_shaped(d, Some(edge), 3, s, 3.1, &mut rows, Some(shapes)).unwrap();
+        let p = &run.packing;
+        assert_eq!(p.spheres.len(), d.len());
+        let (pair, wall) = worst_overlaps(p);
+        // The run's own check is in the frame of one grain of each pair; this one in world coordinates.
+        let tolerance = s.dynamics.max_overlap + 1e-4;
+        assert!(pair <= tolerance && wall <= tolerance, "{pair} {wall}");
+        assert!((0..3).all(|k| (p.box_max[k] - p.box_min[k] - edge).abs() < 1e-9 * edge));
+        assert!((p.volume_fraction() - phi).abs() < 1e-9);
+        assert!(!run.manifest["switched_off"].to_string().contains("rotations"));
+        assert!(!rows.is_empty());
+        run
+    }
+
+    #[test]
+    fn ellipsoid_grains_compact_to_the_target_the_same_for_any_thread_count() {
+        let shapes = vec![ellipsoid([1.25, 1.0, 0.8], 32)];
+        let d = mild(300);
+        let s = CompactionParams::defaults();
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| compact_grains_ok(&d, 0.55, &s, &shapes))
+        };
+        let one = run(1);
+        let two = run(2);
+        assert_eq!(one.packing, two.packing);
+        let g = one.packing.grains.as_ref().unwrap();
+        assert_eq!(g.shapes, shapes);
+    }
+
+    #[test]
+    fn extreme_grains_compact_stably() {
+        // Needles (L/T 5), plates (W/T 5), hulls of 8 and of 128 vertices.
+        let d = mild(120);
+        let s = CompactionParams::defaults();
+        for shape in [
+            ellipsoid([5.0, 1.0, 1.0], 32),
+            ellipsoid([5.0, 5.0, 1.0], 32),
+            ellipsoid([1.25, 1.0, 0.8], 8),
+            ellipsoid([1.25, 1.0, 0.8], 128),
+        ] {
+            compact_grains_ok(&d, 0.4, &s, &[shape]);
+        }
+    }
+
+    #[test]
+    fn grains_of_size_ratio_26_compact_stably() {
+        let mut d = vec![26.0];
+        d.extend(std::iter::repeat_n(1.0, 600));
+        compact_grains_ok(&d, 0.25, &CompactionParams::defaults(), &[ellipsoid([1.1, 1.0, 0.9], 32)]);
+    }
+
+    #[test]
+    fn ellipsoid_grains_jam_on_demand() {
+        let shapes = vec![ellipsoid([1.25, 1.0, 0.8], 32)];
+        let d = vec![10.0; 150];
+        let s = CompactionParams::defaults();
+        let mut rows = Vec::new();
+        let run = compact_shaped(&d, None, 5, &s, 3.1, &mut rows, Some(&shapes)).unwrap();
+        let (pair, wall) = worst_overlaps(&run.packing);
+        assert!(pair <= 0.0101 && wall <= 0.0101, "{pair} {wall}");
+        let j = jamming(&run.packing, 3.1, false).unwrap();
+        // Walls loosen a box of a few grains; the bulk of such ellipsoids jams near 0.7 (Donev et al. 2004).
+        assert!((0.55..0.78).contains(&j.phi_j), "{j:?}");
+        assert!(j.coordination > 4.0, "{j:?}");
+    }
+
     #[test]
     fn ten_times_the_default_dt_still_gives_a_valid_packing() {
         let s = with(|p| p.dynamics.dt = Some(10.0 * DEFAULT_DT));

@@ -371,6 +371,60 @@ pub(crate) mod tests {
         Polyhedron::hull(&points).unwrap().normalised()
     }
 
+    /// The worst pair penetration (relative to the smaller equivalent radius) and the worst vertex beyond a
+    /// wall (relative to the equivalent radius) of a shaped packing, over all pairs by brute force with
+    /// parry's contact query in world coordinates; panics on a non-finite centre or pose.
+    pub(crate) fn worst_overlaps(p: &Packing) -> (f64, f64) {
+        let g = p.grains.as_ref().unwrap();
+        assert_eq!(g.poses.len(), p.spheres.len());
+        let world: Vec<(Pose, ConvexPolyhedron, f64)> = p
+            .spheres
+            .iter()
+            .zip(&g.poses)
+            .map(|(s, pose)| {
+                assert!(s.center.iter().chain(&pose.q).all(|x| x.is_finite()));
+                let norm: f64 = pose.q.iter().map(|x| x * x).sum();
+                assert!((norm - 1.0).abs() < 1e-12, "{pose:?}");
+                let shape = &g.shapes[pose.shape as usize];
+                let points: Vec<Vector> = shape
+                    .vertices
+                    .iter()
+                    .map(|v| Vector::new(v[0] as f32, v[1] as f32, v[2] as f32) * (2.0 * s.radius) as f32)
+                    .collect();
+                let at = Pose::from_parts(
+                    Vector::new(s.center[0] as f32, s.center[1] as f32, s.center[2] as f32),
+                    Rotation::from_xyzw(pose.q[1] as f32, pose.q[2] as f32, pose.q[3] as f32, pose.q[0] as f32),
+                );
+                (at, ConvexPolyhedron::from_convex_hull(&points).unwrap(), 2.0 * s.radius * bounding_radius(shape))
+            })
+            .collect();
+        let mut pair = 0.0f64;
+        for i in 0..world.len() {
+            for j in i + 1..world.len() {
+                let d = (world[i].0.translation - world[j].0.translation).length() as f64;
+                if d > world[i].2 + world[j].2 {
+                    continue;
+                }
+                if let Some(c) =
+                    parry3d::query::contact(&world[i].0, &world[i].1, &world[j].0, &world[j].1, 0.0)
+                        .unwrap()
+                {
+                    let small = p.spheres[i].radius.min(p.spheres[j].radius);
+                    pair = pair.max(-c.dist as f64 / small);
+                }
+            }
+        }
+        let mut wall = 0.0f64;
+        for (s, pose) in p.spheres.iter().zip(&g.poses) {
+            for v in g.shapes[pose.shape as usize].world_vertices(s.center, s.radius, pose.q) {
+                for k in 0..3 {
+                    wall = wall.max((p.box_min[k] - v[k]) / s.radius).max((v[k] - p.box_max[k]) / s.radius);
+                }
+            }
+        }
+        (pair, wall)
+    }
+
     #[test]
     fn shoemake_gives_unit_quaternions_spread_uniformly_over_rotations() {
         // Uniform rotations send the x axis to a uniform direction: each component of R·x has mean 0 and

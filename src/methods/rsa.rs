@@ -521,6 +521,82 @@ mod tests {
         assert!(text.contains("after 20000 attempts"), "{text}");
     }
 
+    use crate::methods::grains::tests::{ellipsoid, worst_overlaps};
+
+    #[test]
+    fn ellipsoid_grains_by_rsa_neither_intersect_nor_leave_the_box() {
+        // 300 hulls of 1.25 : 1 : 0.8 ellipsoids, sizes 2–5 µm, at φ = 0.25 in a cube around a grain.
+        let shapes = vec![
+            ellipsoid([1.25, 1.0, 0.8], 32),
+            ellipsoid([1.25, 1.0, 0.8], 64),
+        ];
+        let d: Vec<f64> = (0..300).map(|i| 2.0 + 3.0 * (i % 10) as f64 / 9.0).collect();
+        let top = cube_for(&d, 0.25);
+        let run = |seed: u64| {
+            pack_shaped(
+                &d,
+                [0.0; 3],
+                top,
+                None,
+                seed,
+                DEFAULT_MAX_ATTEMPTS,
+                &Progress::hidden(),
+                Some(&shapes),
+            )
+            .unwrap()
+        };
+        let r = run(4);
+        let p = &r.packing;
+        assert_eq!(p.spheres.len(), 300);
+        assert!((p.volume_fraction() - 0.25).abs() < 1e-9);
+        let (pair, wall) = worst_overlaps(p);
+        // Exact intersection tests: any contact depth left is single-precision noise.
+        assert!(pair < 1e-4, "{pair}");
+        assert_eq!(wall, 0.0);
+        let g = p.grains.as_ref().unwrap();
+        assert!(g.poses.iter().any(|q| q.shape == 0) && g.poses.iter().any(|q| q.shape == 1));
+        // Deterministic, and the same for any rayon thread count (RSA is serial).
+        let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        assert_eq!(two.install(|| run(4)).packing, r.packing);
+        assert_ne!(run(5).packing, r.packing);
+        // The sphere stream is the spheres' own: without shapes, the packing of pack_around.
+        let spheres = pack_shaped(&d, [0.0; 3], top, None, 4, 10_000, &Progress::hidden(), None)
+            .unwrap();
+        let plain = pack(&d, [0.0; 3], top, 4, 10_000, &Progress::hidden()).unwrap();
+        assert_eq!(spheres.packing, plain.packing);
+        assert!(spheres.packing.grains.is_none());
+    }
+
+    #[test]
+    fn grains_by_rsa_keep_out_of_the_interface_grain() {
+        let shapes = vec![ellipsoid([2.0, 1.0, 0.5], 24)];
+        let d = vec![3.0; 150];
+        let (lo, hi) = ([0.0; 3], [40.0; 3]);
+        let g = Grain::centred(lo, hi, 10.0);
+        let r = pack_shaped(&d, lo, hi, Some(&g), 2, DEFAULT_MAX_ATTEMPTS, &Progress::hidden(), Some(&shapes))
+            .unwrap();
+        let p = &r.packing;
+        let gr = p.grains.as_ref().unwrap();
+        let ball = parry3d::shape::Ball::new(10.0);
+        let at_ball = parry3d::math::Pose::from_translation(parry3d::math::Vector::splat(20.0));
+        let mut near = 0;
+        for (s, pose) in p.spheres.iter().zip(&gr.poses) {
+            let hull = crate::methods::grains::hull(&gr.shapes[0], s.radius).unwrap();
+            let at = parry3d::math::Pose::from_parts(
+                parry3d::math::Vector::from_array(s.center.map(|x| x as f32)),
+                crate::methods::grains::rotation(pose.q),
+            );
+            let c = parry3d::query::contact(&at_ball, &ball, &at, &hull, 1.0).unwrap();
+            if let Some(c) = c {
+                assert!(c.dist > -1e-4, "{c:?}");
+                near += 1;
+            }
+        }
+        // Some grains lie against the interface grain (within 1 µm of it).
+        assert!(near > 0);
+        assert!(worst_overlaps(p).0 < 1e-4);
+    }
+
     #[test]
     fn same_seed_same_packing_other_seed_other_packing() {
         let d: Vec<f64> = (0..300).map(|i| 1.0 + (i % 7) as f64).collect();

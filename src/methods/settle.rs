@@ -439,6 +439,25 @@ mod tests {
     }
 
     #[test]
+    fn ellipsoid_grains_settle_into_a_valid_bed() {
+        let shapes = vec![crate::methods::grains::tests::ellipsoid([1.25, 1.0, 0.8], 32)];
+        let d = vec![2000.0; 60];
+        let mut s: Dynamics = toml::Value::Table(toml::Table::new()).try_into().unwrap();
+        s.friction = 0.5;
+        s.resolve(DEFAULT_GRAVITY_UM_S2, None, MassModel::Physical);
+        let mut rows = Vec::new();
+        let b = [10_000.0, 10_000.0, 20_000.0];
+        let run = settle_shaped(&d, b, 2, &s, 2.65, &mut rows, Some(&shapes)).unwrap();
+        let p = &run.packing;
+        let (pair, wall) = crate::methods::grains::tests::worst_overlaps(p);
+        assert!(pair <= 0.0101 && wall <= 0.0101, "{pair} {wall}");
+        // The bed is a few layers high, its top the highest vertex: the box's top.
+        let top = run.manifest["bed_height_um"].as_f64().unwrap();
+        assert!(top < 8_000.0 && top > 2_000.0, "{top}");
+        assert_eq!(p.box_max[2], top);
+    }
+
+    #[test]
     fn attraction_in_a_settling_bed_reports_its_bond_number() {
         // 2 mm sand grains (2.65 g/cm³) with the vdW defaults in real time (time_scale 1): the granular Bond
         // number F_0/(m g) of two grains, F_0 = A R_eff/(6 h0²) = 1e-20 · 5e-4 m / (6 · (2e-9 m)²), m g the

@@ -1519,6 +1519,52 @@ mod tests {
     }
 
     #[test]
+    fn a_grain_gets_the_mass_and_inertia_of_its_shape_and_keeps_its_pose() {
+        // A cube of equivalent radius r: edge a = 2r (π/6)^(1/3), principal inertia m a²/6 about its axes.
+        let corners: Vec<[f64; 3]> = (0..8)
+            .map(|c| [c & 1, c >> 1 & 1, c >> 2 & 1].map(|x| x as f64))
+            .collect();
+        let cube = Polyhedron::hull(&corners).unwrap().normalised();
+        let r = 3.0;
+        let a = 2.0 * r * (std::f64::consts::PI / 6.0).cbrt();
+        let q = crate::methods::grains::shoemake(0.3, 0.6, 0.9);
+        let grains = Grains {
+            shapes: vec![cube],
+            poses: vec![crate::geometry::packing::Pose { shape: 0, q }],
+        };
+        let one = [Sphere {
+            id: 7,
+            center: [1.0, 2.0, 3.0],
+            radius: r,
+        }];
+        for (model, mass) in [
+            (MassModel::Uniform, 1.0),
+            (MassModel::Physical, a * a * a),
+        ] {
+            let mut s = settings(None);
+            s.mass_model = Some(model);
+            let sim = Sim::with_grains("test", &one, Some(&grains), &s, DEFAULT_DT, true).unwrap();
+            let b = &sim.world.bodies[sim.balls[0]];
+            assert!((b.mass() as f64 / mass - 1.0).abs() < 1e-6, "{}", b.mass());
+            let i = b.mass_properties().local_mprops.principal_inertia();
+            for k in 0..3 {
+                assert!((i[k] as f64 / (mass * a * a / 6.0) - 1.0).abs() < 1e-5, "{i:?}");
+            }
+            assert_eq!(b.mass_properties().local_mprops.local_com, Vector::ZERO);
+            // Rotations are free even though `lock_rotations` was asked (for spheres).
+            assert!(!b.is_rotation_locked().iter().any(|&l| l));
+            // The packing gives back the pose (w ≥ 0) and the centroid.
+            let p = sim.packing([-10.0; 3], [10.0; 3], [0.0; 3]);
+            let back = p.grains.unwrap().poses[0];
+            let sign = if q[0] < 0.0 { -1.0 } else { 1.0 };
+            for k in 0..4 {
+                assert!((back.q[k] - sign * q[k]).abs() < 1e-6, "{back:?} {q:?}");
+            }
+            assert!((0..3).all(|k| (p.spheres[0].center[k] - one[0].center[k]).abs() < 1e-6));
+        }
+    }
+
+    #[test]
     fn the_halving_limit_counts_the_halvings_below_the_scenes_dt_and_the_error_gives_the_dt_of_now()
     {
         let ball = [Sphere {
