@@ -118,12 +118,12 @@ use super::{Method, Packed, params, to_table};
 use crate::base::error::{Error, Result};
 use crate::base::progress::Progress;
 use crate::geometry::contacts::{
-    Backbone, CONTACT_TOLERANCE_REL, FRICTIONAL_RATTLER_BELOW, RATTLER_BELOW, backbone, backbone_of,
-    diagnose,
+    Backbone, CONTACT_TOLERANCE_REL, FRICTIONAL_RATTLER_BELOW, RATTLER_BELOW, backbone,
+    backbone_of, diagnose,
 };
-use crate::geometry::polyhedron::Polyhedron;
 use crate::geometry::interface::Grain;
 use crate::geometry::packing::{Packing, Sphere};
+use crate::geometry::polyhedron::Polyhedron;
 use crate::models::jamming::{self, REACH_MARGIN};
 use crate::scene::quality::{Presets, V, knob};
 use crate::scene::{LoadedScene, MixUse, wc_from_volume_fraction};
@@ -1656,7 +1656,12 @@ mod tests {
     /// Compacts convex grains of `shapes` to φ and checks the export with parry over all pairs: no pair
     /// penetrating beyond max_overlap of the smaller equivalent radius, no vertex beyond it past a wall, the
     /// target box (hence φ) reached, finite unit poses.
-    fn compact_grains_ok(d: &[f64], phi: f64, s: &CompactionParams, shapes: &[Polyhedron]) -> DynamicRun {
+    fn compact_grains_ok(
+        d: &[f64],
+        phi: f64,
+        s: &CompactionParams,
+        shapes: &[Polyhedron],
+    ) -> DynamicRun {
         let mut rows = Vec::new();
         let edge = edge_for(d, phi);
         let run = compact_shaped(d, Some(edge), 3, s, 3.1, &mut rows, Some(shapes)).unwrap();
@@ -1668,7 +1673,11 @@ mod tests {
         assert!(pair <= tolerance && wall <= tolerance, "{pair} {wall}");
         assert!((0..3).all(|k| (p.box_max[k] - p.box_min[k] - edge).abs() < 1e-9 * edge));
         assert!((p.volume_fraction() - phi).abs() < 1e-9);
-        assert!(!run.manifest["switched_off"].to_string().contains("rotations"));
+        assert!(
+            !run.manifest["switched_off"]
+                .to_string()
+                .contains("rotations")
+        );
         assert!(!rows.is_empty());
         run
     }
@@ -1711,7 +1720,12 @@ mod tests {
     fn grains_of_size_ratio_26_compact_stably() {
         let mut d = vec![26.0];
         d.extend(std::iter::repeat_n(1.0, 600));
-        compact_grains_ok(&d, 0.25, &CompactionParams::defaults(), &[ellipsoid([1.1, 1.0, 0.9], 32)]);
+        compact_grains_ok(
+            &d,
+            0.25,
+            &CompactionParams::defaults(),
+            &[ellipsoid([1.1, 1.0, 0.9], 32)],
+        );
     }
 
     #[test]
@@ -1727,6 +1741,52 @@ mod tests {
         // Walls loosen a box of a few grains; the bulk of such ellipsoids jams near 0.7 (Donev et al. 2004).
         assert!((0.55..0.78).contains(&j.phi_j), "{j:?}");
         assert!(j.coordination > 4.0, "{j:?}");
+    }
+
+    /// The speed of convex grains against spheres: 10,000 particles of the PCA size law compacted to w/c 0.4
+    /// with the defaults, as spheres, as 1.25 : 1 : 0.8 ellipsoids and as cement-like grains (the CT mean
+    /// aspect ratios L/T 2, W/T 1.55 as an ellipsoid), 32-vertex hulls; prints the wall time, the steps and
+    /// the step profile. `cargo test --release --features profile --lib grain_speed -- --ignored
+    /// --nocapture` (the guide, "Convex grains").
+    #[test]
+    #[ignore]
+    fn grain_speed_pca_wc040() {
+        let phi = crate::scene::volume_fraction_from_wc(0.4, 3.1);
+        let d = pca(10_000);
+        let s = CompactionParams::defaults();
+        for (name, shapes) in [
+            ("spheres", None),
+            (
+                "ellipsoids 1.25:1:0.8",
+                Some(vec![ellipsoid([1.25, 1.0, 0.8], 32)]),
+            ),
+            (
+                "cement-like 2:1.55:1",
+                Some(vec![ellipsoid([2.0, 1.55, 1.0], 32)]),
+            ),
+        ] {
+            let t = std::time::Instant::now();
+            let mut rows = Vec::new();
+            let run = compact_shaped(
+                &d,
+                Some(edge_for(&d, phi)),
+                3,
+                &s,
+                3.1,
+                &mut rows,
+                shapes.as_deref(),
+            )
+            .unwrap();
+            let m = &run.manifest;
+            println!(
+                "{name}: {:.2} s, {} + {} steps, final {}, step profile {}",
+                t.elapsed().as_secs_f64(),
+                m["steps_compression"],
+                m["steps_hold"],
+                m["final"],
+                m["step_profile"]
+            );
+        }
     }
 
     #[test]

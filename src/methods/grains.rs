@@ -271,7 +271,12 @@ pub fn bodies(packing: &Packing) -> Result<Vec<(ConvexPolyhedron, Rotation)>> {
         .spheres
         .iter()
         .zip(&g.poses)
-        .map(|(s, pose)| Ok((hull(&g.shapes[pose.shape as usize], s.radius)?, rotation(pose.q))))
+        .map(|(s, pose)| {
+            Ok((
+                hull(&g.shapes[pose.shape as usize], s.radius)?,
+                rotation(pose.q),
+            ))
+        })
         .collect()
 }
 
@@ -302,17 +307,11 @@ pub fn near_pairs(
     let mut stamp = vec![u32::MAX; spheres.len()];
     for (i, a) in spheres.iter().enumerate() {
         let mut near = Vec::new();
-        grid.neighbours(
-            a.center,
-            reach[i] + 0.5 * gap,
-            i as u32,
-            &mut stamp,
-            |j| {
-                if (j as usize) > i {
-                    near.push(j as usize);
-                }
-            },
-        );
+        grid.neighbours(a.center, reach[i] + 0.5 * gap, i as u32, &mut stamp, |j| {
+            if (j as usize) > i {
+                near.push(j as usize);
+            }
+        });
         near.sort_unstable();
         for j in near {
             let b = &spheres[j];
@@ -389,13 +388,24 @@ pub(crate) mod tests {
                 let points: Vec<Vector> = shape
                     .vertices
                     .iter()
-                    .map(|v| Vector::new(v[0] as f32, v[1] as f32, v[2] as f32) * (2.0 * s.radius) as f32)
+                    .map(|v| {
+                        Vector::new(v[0] as f32, v[1] as f32, v[2] as f32) * (2.0 * s.radius) as f32
+                    })
                     .collect();
                 let at = Pose::from_parts(
                     Vector::new(s.center[0] as f32, s.center[1] as f32, s.center[2] as f32),
-                    Rotation::from_xyzw(pose.q[1] as f32, pose.q[2] as f32, pose.q[3] as f32, pose.q[0] as f32),
+                    Rotation::from_xyzw(
+                        pose.q[1] as f32,
+                        pose.q[2] as f32,
+                        pose.q[3] as f32,
+                        pose.q[0] as f32,
+                    ),
                 );
-                (at, ConvexPolyhedron::from_convex_hull(&points).unwrap(), 2.0 * s.radius * bounding_radius(shape))
+                (
+                    at,
+                    ConvexPolyhedron::from_convex_hull(&points).unwrap(),
+                    2.0 * s.radius * bounding_radius(shape),
+                )
             })
             .collect();
         let mut pair = 0.0f64;
@@ -418,7 +428,9 @@ pub(crate) mod tests {
         for (s, pose) in p.spheres.iter().zip(&g.poses) {
             for v in g.shapes[pose.shape as usize].world_vertices(s.center, s.radius, pose.q) {
                 for k in 0..3 {
-                    wall = wall.max((p.box_min[k] - v[k]) / s.radius).max((v[k] - p.box_max[k]) / s.radius);
+                    wall = wall
+                        .max((p.box_min[k] - v[k]) / s.radius)
+                        .max((v[k] - p.box_max[k]) / s.radius);
                 }
             }
         }
@@ -517,6 +529,9 @@ pub(crate) mod tests {
         let mut p = packing(1.1 * e, [1.0, 0.0, 0.0, 0.0]);
         p.spheres[1].center[0] = 20.0 - 0.4 * e;
         let d = diagnose(&p, 0.01).unwrap();
-        assert!((d.max_wall_penetration_rel - 0.1 * e / r).abs() < 1e-12, "{d:?}");
+        assert!(
+            (d.max_wall_penetration_rel - 0.1 * e / r).abs() < 1e-12,
+            "{d:?}"
+        );
     }
 }

@@ -403,7 +403,10 @@ pub fn pack_shaped(
             }
             let rot = grains::rotation(q);
             if let (Some(g), Some(ball)) = (grain, &interface) {
-                let d: f64 = (0..3).map(|k| (c[k] - g.centre[k]).powi(2)).sum::<f64>().sqrt();
+                let d: f64 = (0..3)
+                    .map(|k| (c[k] - g.centre[k]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
                 if d < g.radius + big
                     && grains::intersect(
                         g.centre,
@@ -530,7 +533,9 @@ mod tests {
             ellipsoid([1.25, 1.0, 0.8], 32),
             ellipsoid([1.25, 1.0, 0.8], 64),
         ];
-        let d: Vec<f64> = (0..300).map(|i| 2.0 + 3.0 * (i % 10) as f64 / 9.0).collect();
+        let d: Vec<f64> = (0..300)
+            .map(|i| 2.0 + 3.0 * (i % 10) as f64 / 9.0)
+            .collect();
         let top = cube_for(&d, 0.25);
         let run = |seed: u64| {
             pack_shaped(
@@ -556,12 +561,24 @@ mod tests {
         let g = p.grains.as_ref().unwrap();
         assert!(g.poses.iter().any(|q| q.shape == 0) && g.poses.iter().any(|q| q.shape == 1));
         // Deterministic, and the same for any rayon thread count (RSA is serial).
-        let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let two = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
         assert_eq!(two.install(|| run(4)).packing, r.packing);
         assert_ne!(run(5).packing, r.packing);
         // The sphere stream is the spheres' own: without shapes, the packing of pack_around.
-        let spheres = pack_shaped(&d, [0.0; 3], top, None, 4, 10_000, &Progress::hidden(), None)
-            .unwrap();
+        let spheres = pack_shaped(
+            &d,
+            [0.0; 3],
+            top,
+            None,
+            4,
+            10_000,
+            &Progress::hidden(),
+            None,
+        )
+        .unwrap();
         let plain = pack(&d, [0.0; 3], top, 4, 10_000, &Progress::hidden()).unwrap();
         assert_eq!(spheres.packing, plain.packing);
         assert!(spheres.packing.grains.is_none());
@@ -573,8 +590,17 @@ mod tests {
         let d = vec![3.0; 150];
         let (lo, hi) = ([0.0; 3], [40.0; 3]);
         let g = Grain::centred(lo, hi, 10.0);
-        let r = pack_shaped(&d, lo, hi, Some(&g), 2, DEFAULT_MAX_ATTEMPTS, &Progress::hidden(), Some(&shapes))
-            .unwrap();
+        let r = pack_shaped(
+            &d,
+            lo,
+            hi,
+            Some(&g),
+            2,
+            DEFAULT_MAX_ATTEMPTS,
+            &Progress::hidden(),
+            Some(&shapes),
+        )
+        .unwrap();
         let p = &r.packing;
         let gr = p.grains.as_ref().unwrap();
         let ball = parry3d::shape::Ball::new(10.0);

@@ -440,7 +440,10 @@ mod tests {
 
     #[test]
     fn ellipsoid_grains_settle_into_a_valid_bed() {
-        let shapes = vec![crate::methods::grains::tests::ellipsoid([1.25, 1.0, 0.8], 32)];
+        let shapes = vec![crate::methods::grains::tests::ellipsoid(
+            [1.25, 1.0, 0.8],
+            32,
+        )];
         let d = vec![2000.0; 60];
         let mut s: Dynamics = toml::Value::Table(toml::Table::new()).try_into().unwrap();
         s.friction = 0.5;

@@ -50,9 +50,13 @@
 //! inertia of the unit shape at density 1 and ρ = 1/V for uniform masses. The hulls are sharp, not rounded
 //! (rapier's round shapes leave the border out of their mass properties; none was needed here). The time-step
 //! rule bounds the fastest vertex, |v| + |ω|·R with R = 2r·max|v| the bounding radius. The overlap checks
-//! during a run read the contact depths rapier's narrow phase computed for the step (the deepest point
-//! `dist` of each pair's contact manifolds, relative to the smaller equivalent radius) and the vertices'
-//! reach past the walls ([`super::grains::diagnose_pairs`]); an export is checked exactly over all pairs
+//! during a run take rapier's tracked pairs and the contact depths its narrow phase computed for the step
+//! (the deepest point `dist` of each pair's contact manifolds); a pair whose manifold comes within the
+//! contact tolerance is measured exactly with parry's contact query at the positions of now (a manifold
+//! point of two polyhedra lies along the manifold's normal between clipped features and can lie far deeper
+//! than the penetration: 0.016 r against 0.0003 r in a settled bed of ellipsoids). The overlap is relative
+//! to the smaller equivalent radius; the walls' is the vertices' reach past them
+//! ([`super::grains::diagnose_pairs`]). An export is checked exactly over all pairs
 //! ([`super::grains::diagnose`]). The packing comes back with each particle's pose: rapier's final rotation,
 //! renormalised, as [w, x, y, z] with w ≥ 0.
 
@@ -1226,9 +1230,35 @@ impl Sim {
                         .flat_map(|m| m.points.iter())
                         .map(|p| p.dist)
                         .fold(f32::INFINITY, f32::min);
-                    if dist.is_finite() {
-                        let (i, j) = ((a - 1) as usize, (b - 1) as usize);
-                        visit(i.min(j), i.max(j), dist as f64);
+                    if !dist.is_finite() {
+                        continue;
+                    }
+                    let (i, j) = ((a - 1) as usize, (b - 1) as usize);
+                    let (i, j) = (i.min(j), i.max(j));
+                    let small = packing.spheres[i].radius.min(packing.spheres[j].radius);
+                    let within = tolerance_rel.max(0.0) * small;
+                    if dist as f64 > within {
+                        visit(i, j, dist as f64);
+                        continue;
+                    }
+                    // A manifold point of two polyhedra can lie deeper than their penetration (its
+                    // distance is along the manifold's normal between clipped features): measure exactly.
+                    let (c1, c2) = if (a - 1) as usize == i {
+                        (pair.collider1, pair.collider2)
+                    } else {
+                        (pair.collider2, pair.collider1)
+                    };
+                    let (c1, c2) = (&self.world.colliders[c1], &self.world.colliders[c2]);
+                    if let Some(d) = super::grains::signed_distance(
+                        packing.spheres[i].center,
+                        c1.position().rotation,
+                        c1.shape(),
+                        packing.spheres[j].center,
+                        c2.position().rotation,
+                        c2.shape(),
+                        within,
+                    ) {
+                        visit(i, j, d);
                     }
                 }
             });
@@ -1253,7 +1283,11 @@ impl Sim {
 
     /// The diagnostics of an export, over all pairs: [`crate::geometry::contacts::diagnose`] for spheres,
     /// [`super::grains::diagnose`] (parry's exact contacts) for convex grains.
-    pub(super) fn diagnose_export(&self, packing: &Packing, tolerance_rel: f64) -> Result<Diagnostics> {
+    pub(super) fn diagnose_export(
+        &self,
+        packing: &Packing,
+        tolerance_rel: f64,
+    ) -> Result<Diagnostics> {
         if self.shaped() {
             super::grains::diagnose(packing, tolerance_rel)
         } else {
@@ -1537,10 +1571,7 @@ mod tests {
             center: [1.0, 2.0, 3.0],
             radius: r,
         }];
-        for (model, mass) in [
-            (MassModel::Uniform, 1.0),
-            (MassModel::Physical, a * a * a),
-        ] {
+        for (model, mass) in [(MassModel::Uniform, 1.0), (MassModel::Physical, a * a * a)] {
             let mut s = settings(None);
             s.mass_model = Some(model);
             let sim = Sim::with_grains("test", &one, Some(&grains), &s, DEFAULT_DT, true).unwrap();
@@ -1548,7 +1579,10 @@ mod tests {
             assert!((b.mass() as f64 / mass - 1.0).abs() < 1e-6, "{}", b.mass());
             let i = b.mass_properties().local_mprops.principal_inertia();
             for k in 0..3 {
-                assert!((i[k] as f64 / (mass * a * a / 6.0) - 1.0).abs() < 1e-5, "{i:?}");
+                assert!(
+                    (i[k] as f64 / (mass * a * a / 6.0) - 1.0).abs() < 1e-5,
+                    "{i:?}"
+                );
             }
             assert_eq!(b.mass_properties().local_mprops.local_com, Vector::ZERO);
             // Rotations are free even though `lock_rotations` was asked (for spheres).
