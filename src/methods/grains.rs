@@ -427,10 +427,8 @@ pub(crate) mod tests {
         let mut wall = 0.0f64;
         for (s, pose) in p.spheres.iter().zip(&g.poses) {
             for v in g.shapes[pose.shape as usize].world_vertices(s.center, s.radius, pose.q) {
-                for k in 0..3 {
-                    wall = wall
-                        .max((p.box_min[k] - v[k]) / s.radius)
-                        .max((v[k] - p.box_max[k]) / s.radius);
+                for ((lo, hi), x) in p.box_min.iter().zip(&p.box_max).zip(v) {
+                    wall = wall.max((lo - x) / s.radius).max((x - hi) / s.radius);
                 }
             }
         }
