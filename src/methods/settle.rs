@@ -23,6 +23,11 @@
 //! stops the run), the whole state (`Saved`: the simulation, the rows, the step, the simulated time and
 //! the step the bed came to rest) is written into the run folder; `--resume` carries on from it and ends
 //! with the bytes of a run that never stopped.
+//!
+//! **Convex grains** ([`settle_shaped`] with a shape library; [`super::sim`], "Convex grains"): the dilute
+//! start is the exact RSA of the grains ([`dilute_start_shaped`]), the bed height is the highest vertex, and
+//! the bulk volume fraction counts each grain by the slab volume of its equivalent-volume sphere (the exact
+//! slab volume of a polyhedron is not used here, so it is an estimate for grains).
 
 use std::path::Path;
 
@@ -38,9 +43,10 @@ use super::sim::{
 use super::{Method, Packed, refuse_unknown, to_table};
 use crate::base::error::{Error, Result};
 use crate::base::progress::Progress;
-use crate::geometry::contacts::{CONTACT_TOLERANCE_REL, diagnose};
+use crate::geometry::contacts::CONTACT_TOLERANCE_REL;
 use crate::geometry::interface::slab_volume;
 use crate::geometry::packing::{Packing, Sphere};
+use crate::geometry::polyhedron::Polyhedron;
 use crate::scene::quality::Presets;
 use crate::scene::{LoadedScene, MixUse};
 
@@ -149,7 +155,21 @@ impl Method for Settle {
     }
 
     fn pack(&self, table: &toml::Table, l: &LoadedScene, out: &Path) -> Result<Packed> {
+        self.pack_with(table, l, out, None)
+    }
+}
+
+impl Settle {
+    /// [`Method::pack`] with the scene's shape library (None: spheres).
+    pub fn pack_with(
+        &self,
+        table: &toml::Table,
+        l: &LoadedScene,
+        out: &Path,
+        shapes: Option<&[Polyhedron]>,
+    ) -> Result<Packed> {
         let p = SettleParams::read(table, l)?;
+        super::compaction::refuse_attraction_with_shapes(&p.dynamics, shapes, l)?;
         let diameters = l.psd()?.sample(l.mix()?.particles);
         let mut rows = Vec::new();
         let every = p.checkpoint_every_steps.map(|n| n.max(0) as u64);
@@ -166,6 +186,7 @@ impl Method for Settle {
             &p.dynamics,
             l.scene.cement.density_g_cm3,
             &mut rows,
+            shapes,
             Some(&mut checkpoints),
             resume,
         );
@@ -196,6 +217,19 @@ pub fn settle(
     density_g_cm3: f64,
     rows: &mut Vec<StepRow>,
 ) -> Result<DynamicRun> {
+    settle_shaped(diameters, b, seed, settings, density_g_cm3, rows, None)
+}
+
+/// [`settle`] of convex grains of the library `shapes` (None: spheres; see the module doc).
+pub fn settle_shaped(
+    diameters: &[f64],
+    b: [f64; 3],
+    seed: u64,
+    settings: &Dynamics,
+    density_g_cm3: f64,
+    rows: &mut Vec<StepRow>,
+    shapes: Option<&[Polyhedron]>,
+) -> Result<DynamicRun> {
     settle_checkpointed(
         diameters,
         b,
@@ -203,6 +237,7 @@ pub fn settle(
         settings,
         density_g_cm3,
         rows,
+        shapes,
         None,
         None,
     )
@@ -236,11 +271,13 @@ fn settle_checkpointed(
     settings: &Dynamics,
     density_g_cm3: f64,
     rows: &mut Vec<StepRow>,
+    shapes: Option<&[Polyhedron]>,
     mut checkpoints: Option<&mut Checkpoints>,
     resume: Option<Saved<Sim, Vec<StepRow>>>,
 ) -> Result<DynamicRun> {
     let mut started = std::time::Instant::now();
-    let lock = settings.friction == 0.0;
+    // Grains always turn (normal forces off their centroid).
+    let lock = settings.friction == 0.0 && shapes.is_none();
     let r_min = diameters.iter().cloned().fold(f64::INFINITY, f64::min) / 2.0;
     let d_max = diameters.iter().cloned().fold(0.0, f64::max);
     let g: f64 = settings.gravity().iter().map(|x| x * x).sum::<f64>().sqrt();
@@ -261,8 +298,15 @@ fn settle_checkpointed(
             (s.sim, s.step, s.time, s.rest)
         }
         None => {
-            let start = dilute_start(diameters, b, seed)?;
-            let mut sim = Sim::new("settle", &start.spheres, settings, dt, lock);
+            let start = dilute_start_shaped(diameters, b, seed, shapes)?;
+            let mut sim = Sim::with_grains(
+                "settle",
+                &start.spheres,
+                start.grains.as_ref(),
+                settings,
+                dt,
+                lock,
+            )?;
             sim.stiffen_contacts(SETTLE_CONTACT_STIFFENING);
             sim.set_friction(settings.friction);
             sim.set_attraction(settings, density_g_cm3);
@@ -340,13 +384,17 @@ fn settle_checkpointed(
             if worst > settings.max_overlap {
                 return None;
             }
-            let e = diagnose(&packing, CONTACT_TOLERANCE_REL);
-            (e.max_overlap_rel.max(e.max_wall_penetration_rel) <= settings.max_overlap).then_some(e)
+            let e = sim.diagnose_export(&packing, CONTACT_TOLERANCE_REL);
+            e.map(|e| {
+                (e.max_overlap_rel.max(e.max_wall_penetration_rel) <= settings.max_overlap)
+                    .then_some(e)
+            })
+            .transpose()
         };
         match rest {
             None if time >= fall_time && still => {
                 if let Some(e) = done(worst) {
-                    break e;
+                    break e?;
                 }
                 // The load of the bed keeps contacts pressed (soft contacts carry it by overlapping):
                 // relax the overlaps of the settled structure with gravity off, every sphere set at rest
@@ -355,7 +403,7 @@ fn settle_checkpointed(
                 sim.world.gravity = Vector::ZERO;
             }
             None => {}
-            Some(_) if let Some(e) = done(worst) => break e,
+            Some(_) if let Some(e) = done(worst) => break e?,
             Some(s0) if step - s0 > MAX_HOLD_STEPS => {
                 return Err(fail(
                     "settle",
@@ -423,8 +471,19 @@ fn settle_checkpointed(
     Ok(DynamicRun { packing, manifest })
 }
 
-/// Height of the bed: the highest sphere top, µm.
+/// Height of the bed: the highest sphere top (with convex grains, the highest vertex), µm.
 fn bed_height(p: &Packing) -> f64 {
+    if let Some(g) = &p.grains {
+        return p
+            .spheres
+            .iter()
+            .zip(&g.poses)
+            .flat_map(|(s, pose)| {
+                g.shapes[pose.shape as usize].world_vertices(s.center, s.radius, pose.q)
+            })
+            .map(|v| v[2])
+            .fold(0.0, f64::max);
+    }
     p.spheres
         .iter()
         .map(|s| s.center[2] + s.radius)
@@ -434,6 +493,17 @@ fn bed_height(p: &Packing) -> f64 {
 /// The dilute start of a pour: the spheres of `diameters` placed without overlap (RSA, `seed`) in the box
 /// [0, b]; refused when they would fill more than φ = 0.3 of it (the box must be tall enough to pour from).
 pub fn dilute_start(diameters: &[f64], b: [f64; 3], seed: u64) -> Result<Packing> {
+    dilute_start_shaped(diameters, b, seed, None)
+}
+
+/// [`dilute_start`] of convex grains of the library `shapes` (None: spheres): their exact RSA
+/// ([`crate::methods::rsa::pack_shaped`]), φ counted with their volumes.
+pub fn dilute_start_shaped(
+    diameters: &[f64],
+    b: [f64; 3],
+    seed: u64,
+    shapes: Option<&[Polyhedron]>,
+) -> Result<Packing> {
     let solid: f64 = diameters
         .iter()
         .map(|&d| Sphere::volume_of_diameter(d))
@@ -447,13 +517,15 @@ pub fn dilute_start(diameters: &[f64], b: [f64; 3], seed: u64) -> Result<Packing
             ),
         });
     }
-    let start = crate::methods::rsa::pack(
+    let start = crate::methods::rsa::pack_shaped(
         diameters,
         [0.0; 3],
         b,
+        None,
         seed,
         crate::methods::rsa::DEFAULT_MAX_ATTEMPTS,
         &Progress::hidden(),
+        shapes,
     )?
     .packing;
     Ok(start)
@@ -462,6 +534,7 @@ pub fn dilute_start(diameters: &[f64], b: [f64; 3], seed: u64) -> Result<Packing
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::contacts::diagnose;
 
     #[test]
     fn settling_under_gravity_fills_the_floor() {
@@ -511,5 +584,27 @@ mod tests {
                 .abs()
                 < 1e-9
         );
+    }
+
+    #[test]
+    fn ellipsoid_grains_settle_into_a_valid_bed() {
+        let shapes = vec![crate::methods::grains::tests::ellipsoid(
+            [1.25, 1.0, 0.8],
+            32,
+        )];
+        let d = vec![2000.0; 60];
+        let mut s: Dynamics = toml::Value::Table(toml::Table::new()).try_into().unwrap();
+        s.friction = 0.5;
+        s.resolve(DEFAULT_GRAVITY_UM_S2, None, MassModel::Physical);
+        let mut rows = Vec::new();
+        let b = [10_000.0, 10_000.0, 20_000.0];
+        let run = settle_shaped(&d, b, 2, &s, 2.65, &mut rows, Some(&shapes)).unwrap();
+        let p = &run.packing;
+        let (pair, wall) = crate::methods::grains::tests::worst_overlaps(p);
+        assert!(pair <= 0.0101 && wall <= 0.0101, "{pair} {wall}");
+        // The bed is a few layers high, its top the highest vertex: the box's top.
+        let top = run.manifest["bed_height_um"].as_f64().unwrap();
+        assert!(top < 8_000.0 && top > 2_000.0, "{top}");
+        assert_eq!(p.box_max[2], top);
     }
 }

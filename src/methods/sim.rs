@@ -39,6 +39,26 @@
 //! that is still too long (the halvings since the last return to the scene's dt count, not those of the whole
 //! run, which go to the manifest as `dt_halvings`: a long run with many brief speed-ups is not unstable). Rapier runs
 //! serially, so the result is the same for any `--threads`.
+//!
+//! **Convex grains** ([`Sim::with_grains`], a packing whose [`Packing::grains`] is set): each particle is a
+//! rapier convex-hull collider of its body-frame vertices scaled by 2r (single precision), on a body placed
+//! at its centroid with its pose's rotation; rotations are always integrated (a frictionless grain turns
+//! under normal forces that miss its centroid). Its mass properties are set explicitly from the exact
+//! polyhedron ([`crate::geometry::polyhedron::Polyhedron::mass_properties`]): the centre of mass at the body
+//! origin (the centroid), mass 1 ("uniform") or its volume (π/6)(2r)³ ("physical", density 1), and the
+//! principal inertia of the body frame (which is principal by construction), I = I₁·(2r)⁵·ρ with I₁ the
+//! inertia of the unit shape at density 1 and ρ = 1/V for uniform masses. The hulls are sharp, not rounded
+//! (rapier's round shapes leave the border out of their mass properties; none was needed here). The time-step
+//! rule bounds the fastest vertex, |v| + |ω|·R with R = 2r·max|v| the bounding radius. The overlap checks
+//! during a run take rapier's tracked pairs and the contact depths its narrow phase computed for the step
+//! (the deepest point `dist` of each pair's contact manifolds); a pair whose manifold comes within the
+//! contact tolerance is measured exactly with parry's contact query at the positions of now (a manifold
+//! point of two polyhedra lies along the manifold's normal between clipped features and can lie far deeper
+//! than the penetration: 0.016 r against 0.0003 r in a settled bed of ellipsoids). The overlap is relative
+//! to the smaller equivalent radius; the walls' is the vertices' reach past them
+//! ([`super::grains::diagnose_pairs`]). An export is checked exactly over all pairs
+//! ([`super::grains::diagnose`]). The packing comes back with each particle's pose: rapier's final rotation,
+//! renormalised, as [w, x, y, z] with w ≥ 0.
 
 use std::io::Write;
 use std::path::Path;
@@ -51,7 +71,8 @@ use super::attraction::{Attraction, Law};
 use crate::base::error::{Error, Result};
 use crate::base::io::write_atomic;
 use crate::geometry::contacts::{Diagnostics, diagnose_pairs};
-use crate::geometry::packing::{Packing, Sphere};
+use crate::geometry::packing::{Grains, Packing, Sphere};
+use crate::geometry::polyhedron::Polyhedron;
 use crate::scene::LoadedScene;
 use crate::scene::quality::{Knob, V, knob};
 
@@ -342,6 +363,12 @@ pub(super) struct Sim {
     /// The affine velocity field of the current step, one entry per sphere (empty without a strain).
     #[serde(skip)]
     affine_field: Vec<Vector>,
+    /// The shape library of a packing of convex grains (empty: spheres).
+    pub(super) shapes: Vec<Polyhedron>,
+    /// Body i's shape, an index into `shapes` (empty: spheres).
+    pub(super) shape_of: Vec<u32>,
+    /// Body i's bounding radius 2r·max|v|, µm (empty: spheres).
+    pub(super) reach: Vec<f64>,
 }
 
 /// The indices of `spheres` in Z-order (Morton order) of their centres, 21 bits per axis over the centres'
@@ -452,6 +479,8 @@ pub(super) struct StepState {
 }
 
 impl Sim {
+    /// A world of spheres (the tests' shorthand for [`Sim::with_grains`] without grains).
+    #[cfg(test)]
     pub(super) fn new(
         method: &'static str,
         spheres: &[Sphere],
@@ -459,6 +488,21 @@ impl Sim {
         dt: f64,
         lock_rotations: bool,
     ) -> Sim {
+        Sim::with_grains(method, spheres, None, settings, dt, lock_rotations)
+            .expect("a world of spheres always builds")
+    }
+
+    /// A world of the particles `spheres`, convex grains when `grains` gives their shapes and poses (in the
+    /// order of `spheres`; see the module doc), rotations locked only for spheres with `lock_rotations`.
+    /// An error when a grain's hull degenerates in single precision.
+    pub(super) fn with_grains(
+        method: &'static str,
+        spheres: &[Sphere],
+        grains: Option<&Grains>,
+        settings: &Dynamics,
+        dt: f64,
+        lock_rotations: bool,
+    ) -> Result<Sim> {
         let r_min = spheres
             .iter()
             .map(|s| s.radius)
@@ -498,6 +542,9 @@ impl Sim {
             contact_stiffening: 1.0,
             order: Vec::new(),
             affine_field: Vec::new(),
+            shapes: grains.map_or(Vec::new(), |g| g.shapes.clone()),
+            shape_of: Vec::new(),
+            reach: Vec::new(),
         };
         if cfg!(feature = "profile") {
             sim.world.physics_pipeline.counters.enable();
@@ -507,25 +554,56 @@ impl Sim {
         for &index in &sim.order {
             let s = &spheres[index];
             let c = s.center;
+            let translation = Vector::new(c[0] as f32, c[1] as f32, c[2] as f32);
             let mut b = RigidBodyBuilder::dynamic()
-                .translation(Vector::new(c[0] as f32, c[1] as f32, c[2] as f32))
+                .translation(translation)
                 .linear_damping(settings.linear_damping as f32)
                 .angular_damping(settings.angular_damping as f32)
                 .can_sleep(false)
                 .ccd_enabled(false);
-            if lock_rotations {
-                b = b.lock_rotations();
-            }
+            let model = settings.mass_model.expect("resolved by the method");
+            let collider = match grains {
+                None => {
+                    if lock_rotations {
+                        b = b.lock_rotations();
+                    }
+                    let collider = ColliderBuilder::ball(s.radius as f32);
+                    match model {
+                        MassModel::Uniform => collider.mass(1.0),
+                        MassModel::Physical => collider.density(1.0),
+                    }
+                }
+                Some(g) => {
+                    let pose = g.poses[index];
+                    let shape = &g.shapes[pose.shape as usize];
+                    b = b.pose(rapier3d::math::Pose::from_parts(
+                        translation,
+                        super::grains::rotation(pose.q),
+                    ));
+                    sim.shape_of.push(pose.shape);
+                    sim.reach
+                        .push(2.0 * s.radius * super::grains::bounding_radius(shape));
+                    ColliderBuilder::convex_hull(&super::grains::scaled_points(shape, s.radius))
+                        .ok_or_else(|| {
+                            fail(
+                                method,
+                                0,
+                                format!(
+                                    "grain {} (d = {:.4} µm) has a degenerate hull in single precision",
+                                    s.id,
+                                    2.0 * s.radius
+                                ),
+                            )
+                        })?
+                        .mass_properties(grain_mass(shape, s.radius, model))
+                }
+            };
             let h = sim.world.bodies.insert(b);
             // user_data: the sphere's input index + 1 (walls and a grain keep 0), for [`Sim::diagnose`].
-            let collider = ColliderBuilder::ball(s.radius as f32)
+            let collider = collider
                 .user_data(index as u128 + 1)
                 .friction(0.0)
                 .restitution(settings.restitution as f32);
-            let collider = match settings.mass_model.expect("resolved by the method") {
-                MassModel::Uniform => collider.mass(1.0),
-                MassModel::Physical => collider.density(1.0),
-            };
             let ch = sim
                 .world
                 .colliders
@@ -536,7 +614,12 @@ impl Sim {
             sim.radii.push(s.radius);
             sim.ids.push(s.id);
         }
-        sim
+        Ok(sim)
+    }
+
+    /// Whether the particles are convex grains.
+    pub(super) fn shaped(&self) -> bool {
+        !self.shape_of.is_empty()
     }
 
     /// Makes a simulation read back from a checkpoint ([`super::checkpoint`]) ready to step, for `method`.
@@ -910,11 +993,22 @@ impl Sim {
     /// towards `dt_max` while they move less than r_min/5. A method that moves its walls by a travel per
     /// step of dt calls it first, with the walls' speed set, so that the walls' travel follows the rule.
     pub(super) fn time_step_rule(&mut self, step: u64, dt_max: f64) -> Result<()> {
-        let vmax = self
-            .balls
-            .iter()
-            .map(|&h| self.world.bodies[h].linvel().length() as f64)
-            .fold(self.wall_speed, f64::max);
+        let vmax = if self.shaped() {
+            // The fastest vertex: |v| + |ω|·R.
+            self.balls
+                .iter()
+                .zip(&self.reach)
+                .map(|(&h, &reach)| {
+                    let b = &self.world.bodies[h];
+                    b.linvel().length() as f64 + b.angvel().length() as f64 * reach
+                })
+                .fold(self.wall_speed, f64::max)
+        } else {
+            self.balls
+                .iter()
+                .map(|&h| self.world.bodies[h].linvel().length() as f64)
+                .fold(self.wall_speed, f64::max)
+        };
         while vmax * self.dt > 0.5 * self.r_min {
             if self.dt_depth == MAX_DT_HALVINGS {
                 return Err(fail(self.method, step, self.unstable(vmax, dt_max)));
@@ -1118,7 +1212,57 @@ impl Sim {
     /// 0.3 r_min (a pair closing faster than that in one step is found a step later). Linear in the
     /// tracked pairs, without the cell grid of [`diagnose`]; the distances are the positions'. An export
     /// is checked with [`diagnose`] over all pairs.
+    ///
+    /// With convex grains the pairs' overlaps are the contact depths rapier computed in the step's narrow
+    /// phase (the deepest point of each pair's manifolds), and the walls' the vertices' reach past them.
     pub(super) fn diagnose(&self, packing: &Packing, tolerance_rel: f64) -> Diagnostics {
+        if self.shaped() {
+            return super::grains::diagnose_pairs(packing, tolerance_rel, |visit| {
+                for pair in self.world.narrow_phase.contact_pairs() {
+                    let a = self.world.colliders[pair.collider1].user_data;
+                    let b = self.world.colliders[pair.collider2].user_data;
+                    if a == 0 || b == 0 {
+                        continue;
+                    }
+                    let dist = pair
+                        .manifolds()
+                        .iter()
+                        .flat_map(|m| m.points.iter())
+                        .map(|p| p.dist)
+                        .fold(f32::INFINITY, f32::min);
+                    if !dist.is_finite() {
+                        continue;
+                    }
+                    let (i, j) = ((a - 1) as usize, (b - 1) as usize);
+                    let (i, j) = (i.min(j), i.max(j));
+                    let small = packing.spheres[i].radius.min(packing.spheres[j].radius);
+                    let within = tolerance_rel.max(0.0) * small;
+                    if dist as f64 > within {
+                        visit(i, j, dist as f64);
+                        continue;
+                    }
+                    // A manifold point of two polyhedra can lie deeper than their penetration (its
+                    // distance is along the manifold's normal between clipped features): measure exactly.
+                    let (c1, c2) = if (a - 1) as usize == i {
+                        (pair.collider1, pair.collider2)
+                    } else {
+                        (pair.collider2, pair.collider1)
+                    };
+                    let (c1, c2) = (&self.world.colliders[c1], &self.world.colliders[c2]);
+                    if let Some(d) = super::grains::signed_distance(
+                        packing.spheres[i].center,
+                        c1.position().rotation,
+                        c1.shape(),
+                        packing.spheres[j].center,
+                        c2.position().rotation,
+                        c2.shape(),
+                        within,
+                    ) {
+                        visit(i, j, d);
+                    }
+                }
+            });
+        }
         diagnose_pairs(packing, tolerance_rel, |visit| {
             let spheres = &packing.spheres;
             for pair in self.world.narrow_phase.contact_pairs() {
@@ -1137,7 +1281,58 @@ impl Sim {
         })
     }
 
-    /// The spheres as a packing in the box [lo, hi] shifted by `offset`, in the order they were given.
+    /// The diagnostics of an export, over all pairs: [`crate::geometry::contacts::diagnose`] for spheres,
+    /// [`super::grains::diagnose`] (parry's exact contacts) for convex grains.
+    pub(super) fn diagnose_export(
+        &self,
+        packing: &Packing,
+        tolerance_rel: f64,
+    ) -> Result<Diagnostics> {
+        if self.shaped() {
+            super::grains::diagnose(packing, tolerance_rel)
+        } else {
+            Ok(crate::geometry::contacts::diagnose(packing, tolerance_rel))
+        }
+    }
+
+    /// The deepest reach of a grain of `packing` (this simulation's, in input order) into the ball of
+    /// `radius` at `centre` (µm, the packing's frame), relative to the grain's equivalent radius (parry's
+    /// exact contact; 0 when none touches it).
+    pub(super) fn grain_reach_into_ball(
+        &self,
+        packing: &Packing,
+        centre: [f64; 3],
+        radius: f64,
+    ) -> f64 {
+        let ball = parry3d::shape::Ball::new(radius as f32);
+        let mut worst = 0.0f64;
+        for (i, &h) in self.balls.iter().enumerate() {
+            let s = &packing.spheres[self.order[i]];
+            let d = (0..3)
+                .map(|k| (s.center[k] - centre[k]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            if d >= radius + self.reach[i] {
+                continue;
+            }
+            let collider = &self.world.colliders[self.colliders[i]];
+            if let Some(dist) = super::grains::signed_distance(
+                centre,
+                rapier3d::math::Rotation::IDENTITY,
+                &ball,
+                s.center,
+                *self.world.bodies[h].rotation(),
+                collider.shape(),
+                0.0,
+            ) {
+                worst = worst.max(-dist / s.radius);
+            }
+        }
+        worst
+    }
+
+    /// The spheres as a packing in the box [lo, hi] shifted by `offset`, in the order they were given (with
+    /// convex grains, each with its pose as rapier has turned it).
     pub(super) fn packing(&self, lo: [f64; 3], hi: [f64; 3], offset: [f64; 3]) -> Packing {
         let mut spheres = vec![
             Sphere {
@@ -1155,13 +1350,56 @@ impl Sim {
                 radius: self.radii[i],
             };
         }
+        let grains = self.shaped().then(|| {
+            let mut poses = vec![
+                crate::geometry::packing::Pose {
+                    shape: 0,
+                    q: [1.0, 0.0, 0.0, 0.0]
+                };
+                self.balls.len()
+            ];
+            for (i, &h) in self.balls.iter().enumerate() {
+                poses[self.order[i]] = crate::geometry::packing::Pose {
+                    shape: self.shape_of[i],
+                    q: super::grains::quaternion(*self.world.bodies[h].rotation()),
+                };
+            }
+            Grains {
+                shapes: self.shapes.clone(),
+                poses,
+            }
+        });
         Packing {
             box_min: [0, 1, 2].map(|k| lo[k] + offset[k]),
             box_max: [0, 1, 2].map(|k| hi[k] + offset[k]),
             spheres,
-            grains: None,
+            grains,
         }
     }
+}
+
+/// rapier's mass properties of the body-frame `shape` at equivalent-volume radius `r` (µm) under `model`
+/// (see the module doc): centre of mass at the body origin, mass 1 or the volume, principal inertia
+/// I₁·(2r)⁵·ρ.
+pub(super) fn grain_mass(shape: &Polyhedron, r: f64, model: MassModel) -> MassProperties {
+    let m = shape.mass_properties();
+    let i = m.inertia();
+    let scale = 2.0 * r;
+    let volume = m.volume * scale.powi(3);
+    let (mass, density) = match model {
+        MassModel::Uniform => (1.0, 1.0 / volume),
+        MassModel::Physical => (volume, 1.0),
+    };
+    let k = scale.powi(5) * density;
+    MassProperties::new(
+        Vector::ZERO,
+        mass as f32,
+        Vector::new(
+            (i[0][0] * k) as f32,
+            (i[1][1] * k) as f32,
+            (i[2][2] * k) as f32,
+        ),
+    )
 }
 
 /// The overlap (relative to the smaller radius) beyond which an attraction overpowers the contact solver.
@@ -1312,6 +1550,52 @@ mod tests {
         };
         assert!(a.world.narrow_phase.contact_pairs().count() > 20);
         assert_eq!(state(&a), state(&b));
+    }
+
+    #[test]
+    fn a_grain_gets_the_mass_and_inertia_of_its_shape_and_keeps_its_pose() {
+        // A cube of equivalent radius r: edge a = 2r (π/6)^(1/3), principal inertia m a²/6 about its axes.
+        let corners: Vec<[f64; 3]> = (0..8)
+            .map(|c| [c & 1, c >> 1 & 1, c >> 2 & 1].map(|x| x as f64))
+            .collect();
+        let cube = Polyhedron::hull(&corners).unwrap().normalised();
+        let r = 3.0;
+        let a = 2.0 * r * (std::f64::consts::PI / 6.0).cbrt();
+        let q = crate::methods::grains::shoemake(0.3, 0.6, 0.9);
+        let grains = Grains {
+            shapes: vec![cube],
+            poses: vec![crate::geometry::packing::Pose { shape: 0, q }],
+        };
+        let one = [Sphere {
+            id: 7,
+            center: [1.0, 2.0, 3.0],
+            radius: r,
+        }];
+        for (model, mass) in [(MassModel::Uniform, 1.0), (MassModel::Physical, a * a * a)] {
+            let mut s = settings(None);
+            s.mass_model = Some(model);
+            let sim = Sim::with_grains("test", &one, Some(&grains), &s, DEFAULT_DT, true).unwrap();
+            let b = &sim.world.bodies[sim.balls[0]];
+            assert!((b.mass() as f64 / mass - 1.0).abs() < 1e-6, "{}", b.mass());
+            let i = b.mass_properties().local_mprops.principal_inertia();
+            for k in 0..3 {
+                assert!(
+                    (i[k] as f64 / (mass * a * a / 6.0) - 1.0).abs() < 1e-5,
+                    "{i:?}"
+                );
+            }
+            assert_eq!(b.mass_properties().local_mprops.local_com, Vector::ZERO);
+            // Rotations are free even though `lock_rotations` was asked (for spheres).
+            assert!(!b.is_rotation_locked().iter().any(|&l| l));
+            // The packing gives back the pose (w ≥ 0) and the centroid.
+            let p = sim.packing([-10.0; 3], [10.0; 3], [0.0; 3]);
+            let back = p.grains.unwrap().poses[0];
+            let sign = if q[0] < 0.0 { -1.0 } else { 1.0 };
+            for k in 0..4 {
+                assert!((back.q[k] - sign * q[k]).abs() < 1e-6, "{back:?} {q:?}");
+            }
+            assert!((0..3).all(|k| (p.spheres[0].center[k] - one[0].center[k]).abs() < 1e-6));
+        }
     }
 
     #[test]
