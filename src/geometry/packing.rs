@@ -328,8 +328,38 @@ pub fn write_shapes(path: &Path, shapes: &[Polyhedron]) -> Result<()> {
     })
 }
 
-/// Reads a shape library (`shapes.json`, see the module doc) and checks every shape: ids 0, 1, 2, … in
-/// order, a closed convex polyhedron, volume π/6 and centroid at the origin within the tolerances.
+/// The shapes of a `shapes.json` text (see the module doc), each a checked closed convex polyhedron, with
+/// ids 0, 1, 2, … in order; the error names the shape by its id. The shapes are as written (not moved to
+/// their body frame): [`read_shapes`] checks that they are in it, `[shape] kind = "file"` puts them there.
+pub fn parse_shapes(text: &str) -> std::result::Result<Vec<Polyhedron>, String> {
+    let file: ShapesFile = serde_json::from_str(text).map_err(|e| {
+        format!(
+            "not a shape library ({e}); it is {{\"shapes\":[{{\"id\":0,\"vertices\":[[x,y,z],…],\"faces\":[[i,j,k,…],…]}},…]}}"
+        )
+    })?;
+    if file.shapes.is_empty() {
+        return Err("the library has no shapes".into());
+    }
+    file.shapes
+        .into_iter()
+        .enumerate()
+        .map(|(k, e)| {
+            if e.id != k as u64 {
+                return Err(format!(
+                    "shape {} of the list has id {}: the ids must be 0, 1, 2, … in order",
+                    k + 1,
+                    e.id
+                ));
+            }
+            Polyhedron::from_faces(e.vertices, e.faces)
+                .map_err(|err| format!("shape id {k}: {err}"))
+        })
+        .collect()
+}
+
+/// Reads a packing's shape library (`shapes.json`, see the module doc) and checks every shape
+/// ([`parse_shapes`]), and that each is in its body frame: volume π/6 and centroid at the origin within
+/// the tolerances.
 pub fn read_shapes(path: &Path) -> Result<Vec<Polyhedron>> {
     let bad = |message: String| Error::InputFile {
         file: path.to_path_buf(),
@@ -337,46 +367,26 @@ pub fn read_shapes(path: &Path) -> Result<Vec<Polyhedron>> {
     };
     let text = std::fs::read_to_string(path)
         .map_err(|e| bad(format!("cannot read the shape library of the packing: {e}")))?;
-    let file: ShapesFile = serde_json::from_str(&text).map_err(|e| {
-        bad(format!(
-            "not a shape library ({e}); it is {{\"shapes\":[{{\"id\":0,\"vertices\":[[x,y,z],…],\"faces\":[[i,j,k,…],…]}},…]}}"
-        ))
-    })?;
-    if file.shapes.is_empty() {
-        return Err(bad("the library has no shapes".into()));
-    }
+    let shapes = parse_shapes(&text).map_err(bad)?;
     let unit = std::f64::consts::PI / 6.0;
-    file.shapes
-        .into_iter()
-        .enumerate()
-        .map(|(k, e)| {
-            if e.id != k as u64 {
-                return Err(bad(format!(
-                    "shape {} of the list has id {}: the ids must be 0, 1, 2, … in order",
-                    k + 1,
-                    e.id
-                )));
-            }
-            let p = Polyhedron::from_faces(e.vertices, e.faces)
-                .map_err(|err| bad(format!("shape id {k}: {err}")))?;
-            let m = p.mass_properties();
-            if (m.volume / unit - 1.0).abs() > SHAPE_VOLUME_TOLERANCE_REL {
-                return Err(bad(format!(
-                    "shape id {k} has volume {:.9}, not π/6 = {unit:.9} (within {SHAPE_VOLUME_TOLERANCE_REL} \
-                     relative): shapes are of unit equivalent-volume diameter",
-                    m.volume
-                )));
-            }
-            let [cx, cy, cz] = m.centroid;
-            if (cx * cx + cy * cy + cz * cz).sqrt() > SHAPE_CENTROID_TOLERANCE {
-                return Err(bad(format!(
-                    "shape id {k} has its centroid at ({cx:.3e}, {cy:.3e}, {cz:.3e}), not at the origin \
-                     (within {SHAPE_CENTROID_TOLERANCE}): a packing's centres are its grains' centroids"
-                )));
-            }
-            Ok(p)
-        })
-        .collect()
+    for (k, p) in shapes.iter().enumerate() {
+        let m = p.mass_properties();
+        if (m.volume / unit - 1.0).abs() > SHAPE_VOLUME_TOLERANCE_REL {
+            return Err(bad(format!(
+                "shape id {k} has volume {:.9}, not π/6 = {unit:.9} (within {SHAPE_VOLUME_TOLERANCE_REL} \
+                 relative): shapes are of unit equivalent-volume diameter",
+                m.volume
+            )));
+        }
+        let [cx, cy, cz] = m.centroid;
+        if (cx * cx + cy * cy + cz * cz).sqrt() > SHAPE_CENTROID_TOLERANCE {
+            return Err(bad(format!(
+                "shape id {k} has its centroid at ({cx:.3e}, {cy:.3e}, {cz:.3e}), not at the origin \
+                 (within {SHAPE_CENTROID_TOLERANCE}): a packing's centres are its grains' centroids"
+            )));
+        }
+    }
+    Ok(shapes)
 }
 
 /// Writes `packing.json`.

@@ -155,7 +155,8 @@ impl Method for Settle {
     }
 
     fn pack(&self, table: &toml::Table, l: &LoadedScene, out: &Path) -> Result<Packed> {
-        self.pack_with(table, l, out, None)
+        let shapes = crate::models::shape::library(l)?;
+        self.pack_with(table, l, out, shapes.as_deref())
     }
 }
 

@@ -471,7 +471,9 @@ fn read_library(l: &LoadedScene, t: &ShapeTable) -> Result<Vec<Polyhedron>> {
     if is_json(path) {
         let text =
             std::fs::read_to_string(path).map_err(|e| err(format!("cannot read it: {e}")))?;
-        return parse_shapes_json(&text).map_err(err);
+        return crate::geometry::packing::parse_shapes(&text)
+            .map(|shapes| shapes.iter().map(Polyhedron::normalised).collect())
+            .map_err(err);
     }
     let files: Vec<PathBuf> = if path.is_dir() {
         let mut files: Vec<PathBuf> = std::fs::read_dir(path)
@@ -511,44 +513,6 @@ fn read_library(l: &LoadedScene, t: &ShapeTable) -> Result<Vec<Polyhedron>> {
                 v_hull / v_true
             );
             Ok(hull.normalised())
-        })
-        .collect()
-}
-
-/// One shape of a shapes.json file.
-#[derive(Debug, Deserialize)]
-struct JsonShape {
-    id: u64,
-    vertices: Vec<[f64; 3]>,
-    faces: Vec<Vec<u32>>,
-}
-
-#[derive(Debug, Deserialize)]
-struct JsonShapes {
-    shapes: Vec<JsonShape>,
-}
-
-/// The shapes of a shapes.json text, each checked and normalised; the error names the shape by its id.
-pub fn parse_shapes_json(text: &str) -> std::result::Result<Vec<Polyhedron>, String> {
-    let file: JsonShapes = serde_json::from_str(text).map_err(|e| {
-        format!("not a shapes file ({{\"shapes\":[{{\"id\":0,\"vertices\":[[x,y,z],…],\"faces\":[[i,j,k,…],…]}}]}}): {e}")
-    })?;
-    if file.shapes.is_empty() {
-        return Err("holds no shapes".into());
-    }
-    file.shapes
-        .into_iter()
-        .enumerate()
-        .map(|(k, s)| {
-            if s.id != k as u64 {
-                return Err(format!(
-                    "shape {k} in the list has id {}: the ids must run 0, 1, 2, … in order",
-                    s.id
-                ));
-            }
-            Polyhedron::from_faces(s.vertices, s.faces)
-                .map(|p| p.normalised())
-                .map_err(|e| format!("shape id {}: {e}", s.id))
         })
         .collect()
 }

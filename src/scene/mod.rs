@@ -586,6 +586,11 @@ impl LoadedScene {
         caption(&self.scene.name, &parts)
     }
 
+    /// The `[shape]` table when the particles are not spheres (None: no table, or kind = "sphere").
+    pub fn grain_shape(&self) -> Option<&ShapeTable> {
+        self.scene.shape.as_ref().filter(|s| !s.is_sphere())
+    }
+
     /// The grain's radius R (µm) when `[interface] shape = "sphere"`.
     pub fn grain_radius(&self) -> Option<f64> {
         self.scene
@@ -1052,7 +1057,20 @@ fn validate(l: &LoadedScene) -> Result<()> {
             (Shape::Walls, None) => {}
         }
     }
-    if let Some(shape) = l.scene.shape.as_ref().filter(|s| !s.is_sphere())
+    if let Some(shape) = l.grain_shape() {
+        for (table, why) in GRAIN_STAGES_NOT_BUILT {
+            if l.has_table(table) {
+                return Err(l.value_error(
+                    table,
+                    format!(
+                        "[{table}] cannot run with [shape] kind = \"{}\" yet: {why}; remove [{table}] or [shape] (or give kind = \"sphere\")",
+                        shape.kind.name()
+                    ),
+                ));
+            }
+        }
+    }
+    if let Some(shape) = l.grain_shape()
         && l.has_table("hydration")
     {
         return Err(l.value_error(
@@ -1065,6 +1083,24 @@ fn validate(l: &LoadedScene) -> Result<()> {
     }
     Ok(())
 }
+
+/// The stages that measure spheres only, with why a packing of convex grains cannot go through them yet:
+/// their measures of angular grains are not built (the equivalent-volume spheres would give numbers for
+/// the wrong bodies).
+const GRAIN_STAGES_NOT_BUILT: [(&str, &str); 3] = [
+    (
+        "sections",
+        "the serial sections cut spheres; the exact polygon sections of convex grains are not wired into the sections stage",
+    ),
+    (
+        "configuration",
+        "nearest neighbours, g(r) and contacts are measured between spheres; the surface gaps between convex grains are not built",
+    ),
+    (
+        "export",
+        "the VCCTL images are voxelised spheres (packing.dump and packing.vtu of the pack stage already carry the grains' orientations and hulls)",
+    ),
+];
 
 /// Checks that `d` is a diameter in [`DIAMETER_RANGE_UM`], naming `key`.
 fn diameter(l: &LoadedScene, key: &str, d: f64) -> Result<()> {

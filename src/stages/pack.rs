@@ -178,6 +178,25 @@ impl Stage for PackStage {
         let mut resolved = toml::Table::new();
         resolved.insert("method".into(), method.name().into());
         let lammps = engine_of(table, l)?;
+        if let Some(shape) = l.grain_shape() {
+            let why = if method.name() == "file" {
+                Some("a packing file brings its own shapes (shapes.json beside packing.csv)")
+            } else if lammps.is_some() {
+                Some("pack.engine = \"lammps\" packs spheres only (its deck has no convex bodies)")
+            } else {
+                None
+            };
+            if let Some(why) = why {
+                return Err(l.value_error(
+                    "shape",
+                    format!(
+                        "kind = \"{}\" cannot be used with pack.method = \"{}\": {why}; remove [shape] or give kind = \"sphere\"",
+                        shape.kind.name(),
+                        method.name()
+                    ),
+                ));
+            }
+        }
         if lammps.is_some() {
             lammps_engine::refuse(method.name(), &params, l)?;
         }
