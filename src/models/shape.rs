@@ -688,9 +688,11 @@ mod tests {
     use crate::scene;
 
     /// The quickstart scene with `[shape]` overrides.
+    /// A scene of spheres without stage tables that refuse grains (`scenes/rsa-mono.toml`), with `set`.
     fn with(set: &[&str]) -> Result<LoadedScene> {
         let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-        scene::read(None, &set)
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/rsa-mono.toml");
+        scene::read(Some(&path), &set)
     }
 
     /// The key a refusal names.
