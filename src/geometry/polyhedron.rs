@@ -624,10 +624,10 @@ mod tests {
         }
         // A cube of edge a about its centre: ∫x² dV = a⁵/12; I = a⁵/6 on the diagonal (M a²/6, M = a³).
         let i = m.inertia();
-        for a in 0..3 {
-            for b in 0..3 {
+        for (a, row) in i.iter().enumerate() {
+            for (b, value) in row.iter().enumerate() {
                 let want = if a == b { 32.0 / 6.0 } else { 0.0 };
-                assert!((i[a][b] - want).abs() < 1e-9, "{a}{b}: {}", i[a][b]);
+                assert!((value - want).abs() < 1e-9, "{a}{b}: {value}");
             }
         }
         assert!((p.surface_area() - 24.0).abs() < 1e-12);

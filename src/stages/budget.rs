@@ -5,8 +5,8 @@
 //! hydration stage; the packing time (seconds) only for `compaction`, whose cost grows faster than N.
 //! The coefficients were measured on this project's 2-core machine (peak resident memory, `VmHWM`, against
 //! N: RSA of equal spheres at 50,000 and 200,000, the PCA size sample at 1 and 4 million, compaction of
-//! the PCA cement at 1,000 and 4,000) and are meant to catch absurd runs (50 million particles), not to
-//! plan a cluster job. A packing read from a file is not estimated: its size is the file's.
+//! the PCA cement at 10⁵ and 10⁶; wall time of the compaction at 10⁴, 10⁵ and 10⁶): within 20 % for the
+//! default compaction from 10⁴ to 10⁶, they catch absurd runs (50 million particles) and size a job. A packing read from a file is not estimated: its size is the file's.
 
 use crate::base::error::Result;
 use crate::geometry::packing::Sphere;
@@ -22,16 +22,23 @@ const RANDOM_LOOSE_PACKING: f64 = 0.55;
 const BASE_MIB: f64 = 20.0;
 /// Bytes per particle of the size sample and the packing (RSA: 212 + 46 measured).
 const BYTES_PER_PARTICLE_STATIC: f64 = 300.0;
-/// Bytes per particle of the rapier simulation (compaction, settle: about 10,300 measured).
-const BYTES_PER_PARTICLE_DYNAMIC: f64 = 11_000.0;
+/// Peak resident memory of a dynamic packing (compaction, settle) of [`DYNAMIC_MIB_AT`] particles, MiB, and
+/// the exponent of its growth with N: 853 MiB at 10⁵ and 6.4 GiB at 10⁶ PCA particles (`VmHWM`, the
+/// default compaction to w/c 0.3, 2-core machine), a growth as N^0.886; it gives 49 MiB at 4,000 (about
+/// 60 measured). Per particle the simulation costs less as it grows (10,300 bytes at 4,000, 6,900 at
+/// 10⁶): rapier's per-body storage is fixed and its contact buffers grow with the contacts per body.
+const DYNAMIC_MIB_AT: (f64, f64) = (1e5, 853.0);
+const DYNAMIC_MEMORY_EXPONENT: f64 = 0.886;
 /// Bytes per voxel of the hydration stage's finest grid: one for its phase, one for the labels, up to four
 /// for the labelling stack.
 const BYTES_PER_VOXEL: f64 = 6.0;
-/// Compaction wall time at 10,000 PCA particles, release build, 2 cores (the guide, "Speed of the packer":
-/// 5.3–5.4 s for PCA, 9 s for PCC), and the exponent of its growth with N (5.4 s at 10,000, 188 s at
-/// 100,000: 1.54, the steps growing with the box edge and their cost as N^1.27).
-const COMPACTION_S_AT_10K: f64 = 6.0;
-const COMPACTION_EXPONENT: f64 = 1.55;
+/// Compaction wall time at 10,000 PCA particles, release build, 2 cores, and the exponent of its growth
+/// with N: 6.4 s at 10⁴, 158 s at 10⁵ and 3,364 s at 10⁶ (the default schedule to w/c 0.3, an idle
+/// machine), a growth as N^1.36 (the steps as N^0.27, their cost as N^1.10); the fit is within 8 % of
+/// all three. `shrink_rate = "adaptive-strain"`, whose steps do not grow as fast, takes less (a third
+/// less at 10⁵): the estimate errs on the long side for it.
+const COMPACTION_S_AT_10K: f64 = 6.4;
+const COMPACTION_EXPONENT: f64 = 1.36;
 /// Runs estimated to take longer than this are refused without `--force`, seconds (two days).
 const MAX_TIME_S: f64 = 2.0 * 86_400.0;
 /// Diameters sampled to estimate the box volume (the sample is deterministic; its mean volume converges).
@@ -57,12 +64,12 @@ pub fn estimate(l: &LoadedScene, only: Option<&[&str]>) -> Result<Option<Estimat
     }
     let n = l.mix()?.particles;
     let dynamic = matches!(method.name(), "compaction" | "settle");
-    let per = if dynamic {
-        BYTES_PER_PARTICLE_DYNAMIC
+    let bytes = if dynamic {
+        let (at, mib) = DYNAMIC_MIB_AT;
+        mib * (n as f64 / at).powf(DYNAMIC_MEMORY_EXPONENT) * 1024.0 * 1024.0
     } else {
-        BYTES_PER_PARTICLE_STATIC
+        n as f64 * BYTES_PER_PARTICLE_STATIC
     };
-    let bytes = n as f64 * per;
     let mut voxel_bytes = 0.0;
     let hydrates = l.has_table("hydration") && only.is_none_or(|o| o.contains(&"hydration"));
     if hydrates {
@@ -214,5 +221,36 @@ mod tests {
         assert!(e.memory_mib > 50_000.0, "{e:?}");
         let e = estimate(&voxels, Some(&["pack"])).unwrap().unwrap();
         assert!(e.memory_mib < 100.0, "{e:?}");
+    }
+
+    #[test]
+    fn the_compaction_estimate_is_within_20_percent_of_the_measured_runs() {
+        // PCA to w/c 0.3, the default compaction, release build, 2 cores (issue 25's table): wall time and
+        // peak resident memory (MiB; None where not measured).
+        let measured = [
+            (10_000, 6.4, None),
+            (100_000, 158.0, Some(853.0)),
+            (1_000_000, 3364.0, Some(6.4 * 1024.0)),
+        ];
+        for (n, seconds, mib) in measured {
+            let l = with(&[
+                "pack.method=compaction",
+                &format!("mix.particles={n}"),
+                "mix.water_cement=0.3",
+            ]);
+            let e = estimate(&l, Some(&["pack"])).unwrap().unwrap();
+            let t = e.pack_time_s.unwrap();
+            assert!(
+                (t / seconds - 1.0).abs() < 0.2,
+                "{n}: {t} s against {seconds} s"
+            );
+            if let Some(m) = mib {
+                assert!(
+                    (e.memory_mib / m - 1.0).abs() < 0.2,
+                    "{n}: {} MiB against {m}",
+                    e.memory_mib
+                );
+            }
+        }
     }
 }
