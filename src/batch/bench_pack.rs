@@ -82,11 +82,7 @@ pub fn run(
             let wall = t.elapsed().as_secs_f64();
             let row = match result {
                 Ok(r) => {
-                    let d = if r.packing.grains.is_some() {
-                        crate::methods::grains::diagnose(&r.packing, CONTACT_TOLERANCE_REL)?
-                    } else {
-                        diagnose(&r.packing, CONTACT_TOLERANCE_REL)
-                    };
+                    let d = diagnose(&r.packing, CONTACT_TOLERANCE_REL);
                     let m = &r.results["dynamics"];
                     let steps = m["steps_compression"].as_u64().unwrap_or(0)
                         + m["steps_hold"].as_u64().unwrap_or(0);

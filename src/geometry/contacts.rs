@@ -618,7 +618,7 @@ pub fn backbone(packing: &Packing, tolerance_rel: f64, min_contacts: usize) -> B
 }
 
 /// The [`Backbone`] of a contact network: each particle's neighbours and its number of wall contacts.
-pub fn backbone_of(neighbours: &[Vec<u32>], walls: &[usize], min_contacts: usize) -> Backbone {
+fn backbone_of(neighbours: &[Vec<u32>], walls: &[usize], min_contacts: usize) -> Backbone {
     let n = neighbours.len();
     let mut degree: Vec<usize> = (0..n).map(|i| neighbours[i].len() + walls[i]).collect();
     let mut alive = vec![true; n];

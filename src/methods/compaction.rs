@@ -118,8 +118,7 @@ use super::{Method, Packed, params, to_table};
 use crate::base::error::{Error, Result};
 use crate::base::progress::Progress;
 use crate::geometry::contacts::{
-    Backbone, CONTACT_TOLERANCE_REL, FRICTIONAL_RATTLER_BELOW, RATTLER_BELOW, backbone,
-    backbone_of, diagnose,
+    Backbone, CONTACT_TOLERANCE_REL, FRICTIONAL_RATTLER_BELOW, RATTLER_BELOW, backbone, diagnose,
 };
 use crate::geometry::interface::Grain;
 use crate::geometry::packing::{Packing, Sphere};
@@ -604,43 +603,18 @@ pub struct Jamming {
 
 /// The jamming measures of a jammed packing of cement of density `density` g/cm³ (`frictional`: its
 /// contacts carry friction, which sets the rattler criterion of [`backbone`]). With convex grains the
-/// contacts are parry's exact ones ([`super::grains`]) and a wall contact is a vertex within the tolerance
-/// of the wall.
+/// contacts are parry's exact ones and a wall contact is a vertex within the tolerance of the wall
+/// ([`crate::geometry::contacts`]).
 pub fn jamming(p: &Packing, density: f64, frictional: bool) -> Result<Jamming> {
     let min_contacts = if frictional {
         FRICTIONAL_RATTLER_BELOW
     } else {
         RATTLER_BELOW
     };
-    let (diag, backbone) = if p.grains.is_some() {
-        let mut found = Vec::new();
-        super::grains::near_pairs(p, CONTACT_TOLERANCE_REL, |i, j, d| found.push((i, j, d)))?;
-        let mut neighbours = vec![Vec::new(); p.spheres.len()];
-        for &(i, j, _) in &found {
-            neighbours[i].push(j as u32);
-            neighbours[j].push(i as u32);
-        }
-        let walls: Vec<usize> = super::grains::wall_gaps(p)
-            .iter()
-            .zip(&p.spheres)
-            .map(|(g, s)| {
-                g.iter()
-                    .filter(|&&gap| gap <= CONTACT_TOLERANCE_REL * s.radius)
-                    .count()
-            })
-            .collect();
-        let diag = super::grains::diagnose_pairs(p, CONTACT_TOLERANCE_REL, |visit| {
-            for (i, j, d) in found {
-                visit(i, j, d);
-            }
-        });
-        (diag, backbone_of(&neighbours, &walls, min_contacts))
-    } else {
-        (
-            diagnose(p, CONTACT_TOLERANCE_REL),
-            backbone(p, CONTACT_TOLERANCE_REL, min_contacts),
-        )
-    };
+    let (diag, backbone) = (
+        diagnose(p, CONTACT_TOLERANCE_REL),
+        backbone(p, CONTACT_TOLERANCE_REL, min_contacts),
+    );
     let d_max = 2.0 * p.spheres.iter().map(|s| s.radius).fold(0.0, f64::max);
     let (lo, hi) = (
         p.box_min.map(|x| x + 2.0 * d_max),
@@ -1142,7 +1116,7 @@ fn compact_checkpointed(
                     && worst <= settings.dynamics.max_overlap
                 {
                     // The step checks see rapier's tracked pairs; the export is checked over all pairs.
-                    let exact = sim.diagnose_export(&packing, CONTACT_TOLERANCE_REL)?;
+                    let exact = diagnose(&packing, CONTACT_TOLERANCE_REL);
                     let worst = exact
                         .max_overlap_rel
                         .max(exact.max_wall_penetration_rel)

@@ -34,7 +34,6 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::base::error::{Error, Result};
 use crate::geometry::contacts::Diagnostics;
-use crate::geometry::grid::CellGrid;
 use crate::geometry::packing::Packing;
 use crate::geometry::polyhedron::Polyhedron;
 
@@ -264,95 +263,10 @@ pub fn diagnose_pairs(
     d
 }
 
-/// The particles of the shaped `packing` as parry hulls with their rotations, in its order.
-pub fn bodies(packing: &Packing) -> Result<Vec<(ConvexPolyhedron, Rotation)>> {
-    let g = packing.grains.as_ref().expect("a shaped packing");
-    packing
-        .spheres
-        .iter()
-        .zip(&g.poses)
-        .map(|(s, pose)| {
-            Ok((
-                hull(&g.shapes[pose.shape as usize], s.radius)?,
-                rotation(pose.q),
-            ))
-        })
-        .collect()
-}
-
-/// Calls `visit(i, j, distance)` for every pair i < j of the shaped `packing` whose signed surface distance
-/// (parry, see the module doc) is within `tolerance_rel` of the smaller equivalent radius, in a fixed order.
-pub fn near_pairs(
-    packing: &Packing,
-    tolerance_rel: f64,
-    mut visit: impl FnMut(usize, usize, f64),
-) -> Result<()> {
-    let g = packing.grains.as_ref().expect("a shaped packing");
-    let spheres = &packing.spheres;
-    if spheres.is_empty() {
-        return Ok(());
-    }
-    let reach: Vec<f64> = spheres
-        .iter()
-        .zip(&g.poses)
-        .map(|(s, p)| 2.0 * s.radius * bounding_radius(&g.shapes[p.shape as usize]))
-        .collect();
-    let gap = tolerance_rel.max(0.0) * spheres.iter().map(|s| s.radius).fold(0.0, f64::max);
-    let smallest = reach.iter().copied().fold(f64::INFINITY, f64::min);
-    let mut grid = CellGrid::new(packing.box_min, packing.box_max, 2.0 * smallest + gap);
-    for (i, s) in spheres.iter().enumerate() {
-        grid.insert(i as u32, s.center, reach[i] + 0.5 * gap);
-    }
-    let bodies = bodies(packing)?;
-    let mut stamp = vec![u32::MAX; spheres.len()];
-    for (i, a) in spheres.iter().enumerate() {
-        let mut near = Vec::new();
-        grid.neighbours(a.center, reach[i] + 0.5 * gap, i as u32, &mut stamp, |j| {
-            if (j as usize) > i {
-                near.push(j as usize);
-            }
-        });
-        near.sort_unstable();
-        for j in near {
-            let b = &spheres[j];
-            let centres = (0..3)
-                .map(|k| (a.center[k] - b.center[k]).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            if centres > reach[i] + reach[j] + gap {
-                continue;
-            }
-            let within = tolerance_rel.max(0.0) * a.radius.min(b.radius);
-            if let Some(dist) = signed_distance(
-                a.center,
-                bodies[i].1,
-                &bodies[i].0,
-                b.center,
-                bodies[j].1,
-                &bodies[j].0,
-                within,
-            ) {
-                visit(i, j, dist);
-            }
-        }
-    }
-    Ok(())
-}
-
-/// The exact diagnostics of the shaped `packing` over all its pairs ([`near_pairs`], [`diagnose_pairs`]).
-pub fn diagnose(packing: &Packing, tolerance_rel: f64) -> Result<Diagnostics> {
-    let mut found = Vec::new();
-    near_pairs(packing, tolerance_rel, |i, j, d| found.push((i, j, d)))?;
-    Ok(diagnose_pairs(packing, tolerance_rel, |visit| {
-        for (i, j, d) in found {
-            visit(i, j, d);
-        }
-    }))
-}
-
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use crate::geometry::contacts::diagnose;
     use crate::geometry::packing::{Grains, Pose as GrainPose, Sphere};
 
     /// The convex hull of `n` points of a Fibonacci lattice on the ellipsoid of semi-axes `axes`, in its body
@@ -512,21 +426,21 @@ pub(crate) mod tests {
                 ],
             }),
         };
-        let d = diagnose(&packing(0.9 * e, [1.0, 0.0, 0.0, 0.0]), 0.01).unwrap();
+        let d = diagnose(&packing(0.9 * e, [1.0, 0.0, 0.0, 0.0]), 0.01);
         assert!((d.max_overlap_rel - 0.1 * e / r).abs() < 1e-4, "{d:?}");
         assert_eq!((d.overlapping_pairs, d.contacts), (1, 1));
         let h = std::f64::consts::FRAC_PI_8;
         let turned = [h.cos(), 0.0, 0.0, h.sin()];
         let x = 0.5 * e + e / 2f64.sqrt() - 0.05 * e;
-        let d = diagnose(&packing(x, turned), 0.01).unwrap();
+        let d = diagnose(&packing(x, turned), 0.01);
         assert!((d.max_overlap_rel - 0.05 * e / r).abs() < 1e-4, "{d:?}");
         // Apart by more than the tolerance: no contact.
-        let d = diagnose(&packing(1.1 * e, [1.0, 0.0, 0.0, 0.0]), 0.01).unwrap();
+        let d = diagnose(&packing(1.1 * e, [1.0, 0.0, 0.0, 0.0]), 0.01);
         assert_eq!((d.contacts, d.max_overlap_rel), (0, 0.0));
         // A cube at the wall: its corner 0.1 e beyond x = 20.
         let mut p = packing(1.1 * e, [1.0, 0.0, 0.0, 0.0]);
         p.spheres[1].center[0] = 20.0 - 0.4 * e;
-        let d = diagnose(&p, 0.01).unwrap();
+        let d = diagnose(&p, 0.01);
         assert!(
             (d.max_wall_penetration_rel - 0.1 * e / r).abs() < 1e-12,
             "{d:?}"

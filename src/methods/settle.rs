@@ -43,7 +43,7 @@ use super::sim::{
 use super::{Method, Packed, refuse_unknown, to_table};
 use crate::base::error::{Error, Result};
 use crate::base::progress::Progress;
-use crate::geometry::contacts::CONTACT_TOLERANCE_REL;
+use crate::geometry::contacts::{CONTACT_TOLERANCE_REL, diagnose};
 use crate::geometry::interface::slab_volume;
 use crate::geometry::packing::{Packing, Sphere};
 use crate::geometry::polyhedron::Polyhedron;
@@ -385,17 +385,13 @@ fn settle_checkpointed(
             if worst > settings.max_overlap {
                 return None;
             }
-            let e = sim.diagnose_export(&packing, CONTACT_TOLERANCE_REL);
-            e.map(|e| {
-                (e.max_overlap_rel.max(e.max_wall_penetration_rel) <= settings.max_overlap)
-                    .then_some(e)
-            })
-            .transpose()
+            let e = diagnose(&packing, CONTACT_TOLERANCE_REL);
+            (e.max_overlap_rel.max(e.max_wall_penetration_rel) <= settings.max_overlap).then_some(e)
         };
         match rest {
             None if time >= fall_time && still => {
                 if let Some(e) = done(worst) {
-                    break e?;
+                    break e;
                 }
                 // The load of the bed keeps contacts pressed (soft contacts carry it by overlapping):
                 // relax the overlaps of the settled structure with gravity off, every sphere set at rest
@@ -404,7 +400,7 @@ fn settle_checkpointed(
                 sim.world.gravity = Vector::ZERO;
             }
             None => {}
-            Some(_) if let Some(e) = done(worst) => break e?,
+            Some(_) if let Some(e) = done(worst) => break e,
             Some(s0) if step - s0 > MAX_HOLD_STEPS => {
                 return Err(fail(
                     "settle",
@@ -535,7 +531,6 @@ pub fn dilute_start_shaped(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::contacts::diagnose;
 
     #[test]
     fn settling_under_gravity_fills_the_floor() {

@@ -57,7 +57,7 @@
 //! than the penetration: 0.016 r against 0.0003 r in a settled bed of ellipsoids). The overlap is relative
 //! to the smaller equivalent radius; the walls' is the vertices' reach past them
 //! ([`super::grains::diagnose_pairs`]). An export is checked exactly over all pairs
-//! ([`super::grains::diagnose`]). The packing comes back with each particle's pose: rapier's final rotation,
+//! ([`crate::geometry::contacts::diagnose`]). The packing comes back with each particle's pose: rapier's final rotation,
 //! renormalised, as [w, x, y, z] with w ≥ 0.
 
 use std::io::Write;
@@ -1279,20 +1279,6 @@ impl Sim {
                 visit(i, j, (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt());
             }
         })
-    }
-
-    /// The diagnostics of an export, over all pairs: [`crate::geometry::contacts::diagnose`] for spheres,
-    /// [`super::grains::diagnose`] (parry's exact contacts) for convex grains.
-    pub(super) fn diagnose_export(
-        &self,
-        packing: &Packing,
-        tolerance_rel: f64,
-    ) -> Result<Diagnostics> {
-        if self.shaped() {
-            super::grains::diagnose(packing, tolerance_rel)
-        } else {
-            Ok(crate::geometry::contacts::diagnose(packing, tolerance_rel))
-        }
     }
 
     /// The deepest reach of a grain of `packing` (this simulation's, in input order) into the ball of
