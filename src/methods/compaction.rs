@@ -1718,52 +1718,6 @@ mod tests {
         assert!(j.coordination > 4.0, "{j:?}");
     }
 
-    /// The speed of convex grains against spheres: 10,000 particles of the PCA size law compacted to w/c 0.4
-    /// with the defaults, as spheres, as 1.25 : 1 : 0.8 ellipsoids and as cement-like grains (the CT mean
-    /// aspect ratios L/T 2, W/T 1.55 as an ellipsoid), 32-vertex hulls; prints the wall time, the steps and
-    /// the step profile. `cargo test --release --features profile --lib grain_speed -- --ignored
-    /// --nocapture` (the guide, "Convex grains").
-    #[test]
-    #[ignore]
-    fn grain_speed_pca_wc040() {
-        let phi = crate::scene::volume_fraction_from_wc(0.4, 3.1);
-        let d = pca(10_000);
-        let s = CompactionParams::defaults();
-        for (name, shapes) in [
-            ("spheres", None),
-            (
-                "ellipsoids 1.25:1:0.8",
-                Some(vec![ellipsoid([1.25, 1.0, 0.8], 32)]),
-            ),
-            (
-                "cement-like 2:1.55:1",
-                Some(vec![ellipsoid([2.0, 1.55, 1.0], 32)]),
-            ),
-        ] {
-            let t = std::time::Instant::now();
-            let mut rows = Vec::new();
-            let run = compact_shaped(
-                &d,
-                Some(edge_for(&d, phi)),
-                3,
-                &s,
-                3.1,
-                &mut rows,
-                shapes.as_deref(),
-            )
-            .unwrap();
-            let m = &run.manifest;
-            println!(
-                "{name}: {:.2} s, {} + {} steps, final {}, step profile {}",
-                t.elapsed().as_secs_f64(),
-                m["steps_compression"],
-                m["steps_hold"],
-                m["final"],
-                m["step_profile"]
-            );
-        }
-    }
-
     #[test]
     fn ten_times_the_default_dt_still_gives_a_valid_packing() {
         let s = with(|p| p.dynamics.dt = Some(10.0 * DEFAULT_DT));
