@@ -22,13 +22,12 @@ const RANDOM_LOOSE_PACKING: f64 = 0.55;
 const BASE_MIB: f64 = 20.0;
 /// Bytes per particle of the size sample and the packing (RSA: 212 + 46 measured).
 const BYTES_PER_PARTICLE_STATIC: f64 = 300.0;
-/// Peak resident memory of a dynamic packing (compaction, settle) of [`DYNAMIC_MIB_AT`] particles, MiB, and
-/// the exponent of its growth with N: 853 MiB at 10⁵ and 6.4 GiB at 10⁶ PCA particles (`VmHWM`, the
-/// default compaction to w/c 0.3, 2-core machine), a growth as N^0.886; it gives 49 MiB at 4,000 (about
-/// 60 measured). Per particle the simulation costs less as it grows (10,300 bytes at 4,000, 6,900 at
-/// 10⁶): rapier's per-body storage is fixed and its contact buffers grow with the contacts per body.
-const DYNAMIC_MIB_AT: (f64, f64) = (1e5, 853.0);
-const DYNAMIC_MEMORY_EXPONENT: f64 = 0.886;
+/// Resident memory of a dynamic packing (compaction, settle): a fixed part, MiB, and bytes per particle,
+/// the line through 853 MiB at 10⁵ and 6.4 GiB at 10⁶ PCA particles (`VmHWM`, the default compaction to
+/// w/c 0.3, 2-core machine). Below 10⁵ it errs high (about 250 MiB at 4,000 against 60 measured), which
+/// only matters for runs that fit anywhere.
+const DYNAMIC_BASE_MIB: f64 = 220.0;
+const BYTES_PER_PARTICLE_DYNAMIC: f64 = 6_640.0;
 /// Bytes per voxel of the hydration stage's finest grid: one for its phase, one for the labels, up to four
 /// for the labelling stack.
 const BYTES_PER_VOXEL: f64 = 6.0;
@@ -65,8 +64,7 @@ pub fn estimate(l: &LoadedScene, only: Option<&[&str]>) -> Result<Option<Estimat
     let n = l.mix()?.particles;
     let dynamic = matches!(method.name(), "compaction" | "settle");
     let bytes = if dynamic {
-        let (at, mib) = DYNAMIC_MIB_AT;
-        mib * (n as f64 / at).powf(DYNAMIC_MEMORY_EXPONENT) * 1024.0 * 1024.0
+        DYNAMIC_BASE_MIB * 1024.0 * 1024.0 + n as f64 * BYTES_PER_PARTICLE_DYNAMIC
     } else {
         n as f64 * BYTES_PER_PARTICLE_STATIC
     };
