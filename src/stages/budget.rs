@@ -250,5 +250,16 @@ mod tests {
                 );
             }
         }
+        // The 1–100 µm law at 820,000 particles (scenes/pca-full-range-4dmax.toml): 4,731 MiB measured, its
+        // time not measured on a free machine.
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("scenes/pca-full-range-4dmax.toml");
+        let full = crate::scene::read(Some(&path), &[]).unwrap();
+        let e = estimate(&full, Some(&["pack"])).unwrap().unwrap();
+        assert!(
+            (e.memory_mib / 4731.0 - 1.0).abs() < 0.2,
+            "{} MiB",
+            e.memory_mib
+        );
     }
 }
