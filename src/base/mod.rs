@@ -1,6 +1,7 @@
-//! What every layer uses: typed errors ([`error`]), files written atomically ([`io`]) and progress bars
-//! ([`progress`]).
+//! What every layer uses: typed errors ([`error`]), files written atomically ([`io`]), progress bars
+//! ([`progress`]) and Gauss–Legendre quadrature ([`quadrature`]).
 
 pub mod error;
 pub mod io;
 pub mod progress;
+pub mod quadrature;

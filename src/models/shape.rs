@@ -54,6 +54,7 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use crate::base::error::Result;
+use crate::base::quadrature::gauss_legendre;
 use crate::geometry::polyhedron::{Polyhedron, PolyhedronError};
 use crate::scene::LoadedScene;
 
@@ -653,34 +654,6 @@ impl Harmonics {
     }
 }
 
-/// The `k` Gauss–Legendre nodes and weights on [−1, 1] (Newton on Pₖ from Tricomi's first guesses).
-fn gauss_legendre(k: usize) -> (Vec<f64>, Vec<f64>) {
-    let mut nodes = Vec::with_capacity(k);
-    let mut weights = Vec::with_capacity(k);
-    for i in 0..k {
-        let mut x = (PI * (i as f64 + 0.75) / (k as f64 + 0.5)).cos();
-        let mut dp = 1.0;
-        for _ in 0..100 {
-            let (mut p0, mut p1) = (1.0, x);
-            for n in 2..=k {
-                let p2 = ((2 * n - 1) as f64 * x * p1 - (n - 1) as f64 * p0) / n as f64;
-                p0 = p1;
-                p1 = p2;
-            }
-            // p1 = Pₖ(x), p0 = Pₖ₋₁(x).
-            dp = k as f64 * (x * p1 - p0) / (x * x - 1.0);
-            let dx = p1 / dp;
-            x -= dx;
-            if dx.abs() < 1e-15 {
-                break;
-            }
-        }
-        nodes.push(x);
-        weights.push(2.0 / ((1.0 - x * x) * dp * dp));
-    }
-    (nodes, weights)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -724,12 +697,7 @@ mod tests {
     }
 
     #[test]
-    fn gauss_legendre_integrates_polynomials_exactly() {
-        let (x, w) = gauss_legendre(5);
-        // Exact to degree 9: ∫ x⁸ dx = 2/9 on [−1, 1].
-        let i: f64 = x.iter().zip(&w).map(|(x, w)| w * x.powi(8)).sum();
-        assert!((i - 2.0 / 9.0).abs() < 1e-14);
-        // A sphere's surface by the test's quadrature.
+    fn the_tests_ellipsoid_surface_quadrature_gives_the_sphere() {
         assert!((ellipsoid_surface([1.0; 3]) - 4.0 * PI).abs() < 1e-10);
     }
 

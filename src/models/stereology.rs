@@ -1350,31 +1350,7 @@ fn sphere_in_slab(u: f64, v: f64, r: f64, t1: f64, t2: f64, f: &Frame) -> (f64, 
 /// 16-point Gauss–Legendre nodes and weights on [−1, 1].
 fn gauss_legendre() -> &'static (Vec<f64>, Vec<f64>) {
     static GL: OnceLock<(Vec<f64>, Vec<f64>)> = OnceLock::new();
-    GL.get_or_init(|| {
-        const N: usize = 16;
-        let (mut x, mut w) = (Vec::with_capacity(N), Vec::with_capacity(N));
-        for i in 0..N {
-            let mut z = (PI * (i as f64 + 0.75) / (N as f64 + 0.5)).cos();
-            let mut dp = 0.0;
-            for _ in 0..100 {
-                let (mut p0, mut p1) = (1.0, z);
-                for k in 2..=N {
-                    let p2 = ((2 * k - 1) as f64 * z * p1 - (k - 1) as f64 * p0) / k as f64;
-                    p0 = p1;
-                    p1 = p2;
-                }
-                dp = N as f64 * (z * p1 - p0) / (z * z - 1.0);
-                let dz = p1 / dp;
-                z -= dz;
-                if dz.abs() < 1e-16 {
-                    break;
-                }
-            }
-            x.push(z);
-            w.push(2.0 / ((1.0 - z * z) * dp * dp));
-        }
-        (x, w)
-    })
+    GL.get_or_init(|| crate::base::quadrature::gauss_legendre(16))
 }
 
 #[cfg(test)]
