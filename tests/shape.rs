@@ -201,3 +201,36 @@ fn methods_and_stages_that_cannot_take_grains_refuse_them_by_name() {
         }
     }
 }
+
+#[test]
+fn a_grain_target_the_sphere_jamming_estimate_refuses_is_tried() {
+    // φ = 0.70 is refused for equal spheres (φ_J ≈ 0.64 + 0.03); near-spherical ellipsoids jam denser
+    // (0.735, Donev et al. 2004), so for grains the compaction runs, and fails at its jam (exit 1) in a box
+    // this small, naming φ.
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(scene("shape-cement-tiny.toml"))
+        .unwrap()
+        .replace("water_cement = 0.5", "volume_fraction = 0.70")
+        .replace(
+            "\nkind = \"cement\"\n",
+            "\nkind = \"ellipsoid\"\naxes = [1.25, 1.0, 0.8]\n",
+        );
+    let grains = dir.path().join("grains.toml");
+    std::fs::write(&grains, &text).unwrap();
+    let spheres = dir.path().join("spheres.toml");
+    std::fs::write(
+        &spheres,
+        text.replace(
+            "kind = \"ellipsoid\"\naxes = [1.25, 1.0, 0.8]",
+            "kind = \"sphere\"",
+        ),
+    )
+    .unwrap();
+    let out = dir.path().join("out").display().to_string();
+    let o = spacepack(&["-q", "pack", &spheres.display().to_string(), "--out", &out]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("mix.volume_fraction"), "{}", stderr(&o));
+    let o = spacepack(&["-q", "pack", &grains.display().to_string(), "--out", &out]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("jammed at φ"), "{}", stderr(&o));
+}

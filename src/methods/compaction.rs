@@ -374,7 +374,10 @@ impl Method for Compaction {
                 ),
             ));
         }
-        if !l.jammed() {
+        // The estimate is of spheres: convex grains jam denser (near-spherical ellipsoids, 0.735 against
+        // 0.64 for equal spheres; Donev et al. 2004) or looser (needles), so a grain target it would refuse
+        // is tried, and a compaction that jams short of it fails naming φ_J.
+        if !l.jammed() && l.grain_shape().is_none() {
             refuse_beyond_jamming(l)?;
         }
         Ok(to_table(&p))
