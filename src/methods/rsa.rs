@@ -261,13 +261,7 @@ pub fn pack_around(
                 });
             }
             tries += 1;
-            let c = [0, 1, 2].map(|k| {
-                if hi[k] > lo[k] {
-                    rng.random_range(lo[k]..hi[k])
-                } else {
-                    lo[k]
-                }
-            });
+            let c = uniform_point(&mut rng, lo, hi);
             let mut free = grain.is_none_or(|g| g.penetration(c, r) <= 0.0);
             grid.visit(c, r, |j| {
                 if free {
@@ -385,13 +379,7 @@ pub fn pack_shaped(
                 });
             }
             tries += 1;
-            let c = [0, 1, 2].map(|k| {
-                if hi[k] > lo[k] {
-                    rng.random_range(lo[k]..hi[k])
-                } else {
-                    lo[k]
-                }
-            });
+            let c = uniform_point(&mut rng, lo, hi);
             let q = poses.orientation();
             // Every vertex inside the box (only when the bounding sphere is not).
             if (0..3).any(|k| c[k] - big < box_min[k] || c[k] + big > box_max[k])
@@ -465,6 +453,18 @@ pub fn pack_shaped(
             }),
         },
         attempts,
+    })
+}
+
+/// A point drawn uniformly in the box [lo, hi] (µm), a flat axis (lo = hi) taking its one value: the
+/// trial centre of an RSA attempt.
+fn uniform_point(rng: &mut ChaCha8Rng, lo: [f64; 3], hi: [f64; 3]) -> [f64; 3] {
+    [0, 1, 2].map(|k| {
+        if hi[k] > lo[k] {
+            rng.random_range(lo[k]..hi[k])
+        } else {
+            lo[k]
+        }
     })
 }
 
