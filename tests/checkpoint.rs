@@ -12,9 +12,9 @@ use common::{scene, spacepack, stderr};
 
 const STOP: &str = "SPACEPACK_STOP_AFTER_STEP";
 
-/// Runs `spacepack -q --threads <threads> pack compaction-small.toml --out <out> <extra…>`, stopping
-/// after step `stop` when given.
-fn pack(out: &Path, threads: &str, extra: &[&str], stop: Option<u64>) -> Output {
+/// `spacepack -q --threads <threads> pack compaction-small.toml --out <out> <extra…>`, stopping after
+/// step `stop` when given.
+fn pack_cmd(out: &Path, threads: &str, extra: &[&str], stop: Option<u64>) -> Command {
     let s = scene("compaction-small.toml");
     let out = out.display().to_string();
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_spacepack"));
@@ -24,7 +24,34 @@ fn pack(out: &Path, threads: &str, extra: &[&str], stop: Option<u64>) -> Output 
     if let Some(n) = stop {
         cmd.env(STOP, n.to_string());
     }
-    cmd.output().unwrap()
+    cmd
+}
+
+fn pack(out: &Path, threads: &str, extra: &[&str], stop: Option<u64>) -> Output {
+    pack_cmd(out, threads, extra, stop).output().unwrap()
+}
+
+/// Starts `cmd` (a run into `out` with periodic checkpoints), sends it SIGTERM as soon as its first
+/// checkpoint is there (so that it is stepping), and checks that it stopped as a signal stops a run: exit
+/// 130, a checkpoint, no packing.csv, and "writing a checkpoint" on stderr.
+fn signalled(mut cmd: Command, out: &Path) {
+    let child = cmd.stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let started = std::time::Instant::now();
+    while !out.join("checkpoint.bin").exists() && started.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    let kill = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let o = child.wait_with_output().unwrap();
+    assert_stopped(&o, out);
+    assert!(
+        stderr(&o).contains("writing a checkpoint"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 fn manifest(out: &Path) -> serde_json::Value {
@@ -153,32 +180,9 @@ fn sigterm_writes_a_checkpoint_that_resumes_to_the_same_bytes() {
     let o = pack(&whole, "2", &set, None);
     assert!(o.status.success(), "{}", stderr(&o));
     let out = dir.path().join("signalled");
-    let s = scene("compaction-small.toml");
     // Periodic checkpoints only to see when the compaction steps (its first one): SIGTERM then.
     let every = [&set[..], &["--set", "pack.checkpoint_every_steps=5"]].concat();
-    let child = Command::new(env!("CARGO_BIN_EXE_spacepack"))
-        .args(["-q", "pack", &s, "--out", &out.display().to_string()])
-        .args(&every)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let started = std::time::Instant::now();
-    while !out.join("checkpoint.bin").exists() && started.elapsed().as_secs() < 120 {
-        std::thread::sleep(std::time::Duration::from_millis(2));
-    }
-    let kill = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(kill.success());
-    let o = child.wait_with_output().unwrap();
-    assert_stopped(&o, &out);
-    assert!(
-        stderr(&o).contains("writing a checkpoint"),
-        "{}",
-        stderr(&o)
-    );
+    signalled(pack_cmd(&out, "2", &every, None), &out);
     let o = pack(&out, "1", &[&every[..], &["--resume"]].concat(), None);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(bytes(&out, "packing.csv") == bytes(&whole, "packing.csv"));
@@ -230,7 +234,7 @@ fn sweep_run_carries_interrupted_tasks_on_from_their_checkpoints() {
 
 /// Runs `spacepack -q --threads <threads> pack settle-mono.toml` at 300 spheres in an 80 × 80 × 200 µm
 /// container (320 steps to rest), stopping after step `stop` when given.
-fn settle(out: &Path, threads: &str, extra: &[&str], stop: Option<u64>) -> Output {
+fn settle_cmd(out: &Path, threads: &str, extra: &[&str], stop: Option<u64>) -> Command {
     let s = scene("settle-mono.toml");
     let out = out.display().to_string();
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_spacepack"));
@@ -246,7 +250,34 @@ fn settle(out: &Path, threads: &str, extra: &[&str], stop: Option<u64>) -> Outpu
     if let Some(n) = stop {
         cmd.env(STOP, n.to_string());
     }
-    cmd.output().unwrap()
+    cmd
+}
+
+fn settle(out: &Path, threads: &str, extra: &[&str], stop: Option<u64>) -> Output {
+    settle_cmd(out, threads, extra, stop).output().unwrap()
+}
+
+#[test]
+fn sigterm_stops_a_settle_with_a_checkpoint_that_resumes_to_the_same_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = dir.path().join("whole");
+    let o = settle(&whole, "1", &[], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = dir.path().join("signalled");
+    let every = ["--set", "pack.checkpoint_every_steps=5"];
+    signalled(settle_cmd(&out, "2", &every, None), &out);
+    let o = settle(&out, "1", &[&every[..], &["--resume"]].concat(), None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for file in ["packing.csv", "compaction.csv"] {
+        assert!(bytes(&out, file) == bytes(&whole, file), "{file}");
+    }
+    assert!(
+        manifest(&out)["results"]["pack"]["resumed_from_step"]
+            .as_u64()
+            .unwrap()
+            >= 5
+    );
+    assert!(!out.join("checkpoint.bin").exists());
 }
 
 #[test]
