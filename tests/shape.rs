@@ -184,8 +184,15 @@ fn methods_and_stages_that_cannot_take_grains_refuse_them_by_name() {
             ["shape", "file"],
         ),
         (
-            &["--set", "sections.spacing_um=1.0"][..],
-            ["[sections]", "[shape]"],
+            &[
+                "--set",
+                "sections.spacing_um=1.0",
+                "--set",
+                "interface.shape=\"sphere\"",
+                "--set",
+                "interface.radius_um=20.0",
+            ][..],
+            ["interface.shape", "[shape]"],
         ),
         (
             &["--set", "configuration.r_bins=50"][..],
@@ -233,4 +240,88 @@ fn a_grain_target_the_sphere_jamming_estimate_refuses_is_tried() {
     let o = spacepack(&["-q", "pack", &grains.display().to_string(), "--out", &out]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("jammed at φ"), "{}", stderr(&o));
+}
+
+/// The named column of a CSV file's text.
+fn column(text: &str, name: &str) -> Vec<f64> {
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let k = header
+        .iter()
+        .position(|h| *h == name)
+        .unwrap_or_else(|| panic!("{name}"));
+    lines
+        .map(|l| l.split(',').nth(k).unwrap().parse().unwrap_or(f64::NAN))
+        .collect()
+}
+
+#[test]
+fn grains_are_sectioned_exactly_whatever_the_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = scene("shape-cement-tiny.toml");
+    let args = [
+        "sections",
+        s.as_str(),
+        "--set",
+        "sections.spacing_um=1.0",
+        "--set",
+        "sections.side_margin_um=0.0",
+        "--set",
+        "sections.image_px=200",
+    ];
+    let files = [
+        "profile.csv",
+        "profile_fractions.csv",
+        "section_10um.png",
+        "thin_section_10um.png",
+    ];
+    let one = common::outputs_with_threads(dir.path(), "1", &args, &files);
+    let two = common::outputs_with_threads(dir.path(), "2", &args, &files);
+    assert!(one == two, "the sections differ between 1 and 2 threads");
+    let out = dir.path().join("1");
+    let profile = String::from_utf8(one[0].clone()).unwrap();
+    // The slabs tile the box (folded: each row's slab on both sides, 2·W·(to − from) in all): their solid
+    // volumes sum to the grains' volume, (4/3)πr³ each, less what of a grain reaches past a wall (at most
+    // 1 % of r, the packers' tolerance).
+    let text = std::fs::read_to_string(out.join("packing.json")).unwrap();
+    let meta: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let b = |k: &str, i: usize| meta[k][i].as_f64().unwrap();
+    let window = (b("box_max", 1) - b("box_min", 1)) * (b("box_max", 2) - b("box_min", 2));
+    let (vv, from, to) = (
+        column(&profile, "slab_volume_fraction"),
+        column(&profile, "slab_from_um"),
+        column(&profile, "slab_to_um"),
+    );
+    let solid: f64 = (0..vv.len())
+        .map(|k| vv[k] * 2.0 * window * (to[k] - from[k]))
+        .sum();
+    let packing = std::fs::read_to_string(out.join("packing.csv")).unwrap();
+    let grains: f64 = column(&packing, "r")
+        .iter()
+        .map(|r| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3))
+        .sum();
+    assert!(
+        solid <= grains * (1.0 + 1e-9) && solid > grains * (1.0 - 1e-3),
+        "slabs {solid} µm³, grains {grains} µm³"
+    );
+    // Sections cut polygons: the area fraction is a fraction, near the slab's V_V in the bulk, and the
+    // surface density beside the slab's exact one gives the ratio column.
+    let aa = column(&profile, "area_fraction");
+    assert!(aa.iter().all(|a| (0.0..1.0).contains(a)), "{aa:?}");
+    let ratio = column(&profile, "surface_density_ratio");
+    assert!(
+        ratio
+            .iter()
+            .skip(3)
+            .all(|r| r.is_finite() && *r > 0.3 && *r < 2.0),
+        "{ratio:?}"
+    );
+    // One size fraction (mono 10 µm): its slab V_V is the whole slab V_V.
+    let fractions = String::from_utf8(one[1].clone()).unwrap();
+    let fv = column(&fractions, "slab_volume_fraction");
+    assert!(
+        fv.iter()
+            .zip(&vv)
+            .all(|(a, b)| (a - b).abs() <= 1e-12 * b.max(1e-300))
+    );
 }

@@ -567,6 +567,128 @@ pub fn slab_surface(
     area
 }
 
+/// The half-space {x_k ≤ bound} (`below`) or {x_k ≥ bound}: the signed distances of `points` out of it.
+fn beyond(points: &[DVec3], k: usize, bound: f64, below: bool) -> Vec<f64> {
+    points
+        .iter()
+        .map(|p| if below { p[k] - bound } else { bound - p[k] })
+        .collect()
+}
+
+/// `points` clipped to the box lo ≤ x ≤ hi along every axis but `skip` (Sutherland–Hodgman).
+fn clip_to_box(mut points: Vec<DVec3>, lo: DVec3, hi: DVec3, skip: Option<usize>) -> Vec<DVec3> {
+    for k in (0..3).filter(|k| Some(*k) != skip) {
+        for (bound, below) in [(lo[k], false), (hi[k], true)] {
+            if points.len() < 3 {
+                return Vec::new();
+            }
+            let d = beyond(&points, k, bound, below);
+            points = clip_below(&points, &d);
+        }
+    }
+    if points.len() < 3 { Vec::new() } else { points }
+}
+
+/// The exact volume and surface area of the convex polyhedron (`vertices` in world coordinates and its
+/// `faces`) inside the axis-aligned box lo ≤ x ≤ hi: the slab lo_a ≤ x_a < hi_a along `axis` within the
+/// window of the other two axes.
+///
+/// The surface is each face clipped to the box (Sutherland–Hodgman); a face normal to `axis` lies at one
+/// height c and counts when lo_a ≤ c < hi_a (as in [`slab_surface`], so that slabs tiling the axis count
+/// it once). The volume follows from the divergence theorem, V = ⅓ ∮ (x − lo)·n dA over the boundary of
+/// the clipped solid: each clipped face adds ⅓ (p − lo)·n A (constant over the plane of the face), the caps
+/// cut by the box's low faces add nothing ((x − lo)·n = 0 there), and the cap cut by a high face x_k = hi_k
+/// adds ⅓ (hi_k − lo_k) A_k, A_k the area of the section by that plane ([`plane_section`]) clipped to the
+/// box's other four faces. A cap exists only where the body reaches beyond the face; a face of the body
+/// lying in a box face is then clipped whole and its term cancels the cap's.
+pub fn box_volume_surface(
+    vertices: &[[f64; 3]],
+    faces: &[Vec<u32>],
+    lo: [f64; 3],
+    hi: [f64; 3],
+    axis: usize,
+) -> (f64, f64) {
+    let (lo, hi) = (v(lo), v(hi));
+    if (0..3).any(|k| hi[k] <= lo[k]) {
+        return (0.0, 0.0);
+    }
+    let (mut volume, mut surface) = (0.0, 0.0);
+    for face in faces {
+        let pts: Vec<DVec3> = face.iter().map(|&i| v(vertices[i as usize])).collect();
+        let whole = area_vector(&pts);
+        let len = whole.length();
+        if len == 0.0 {
+            continue;
+        }
+        let n = whole / len;
+        let clipped = clip_to_box(pts.clone(), lo, hi, None);
+        if !clipped.is_empty() {
+            volume += (clipped[0] - lo).dot(n) * area_vector(&clipped).dot(n) / 3.0;
+        }
+        if n[axis].abs() >= 1.0 - 1e-12 {
+            let c = pts.iter().map(|p| p[axis]).sum::<f64>() / pts.len() as f64;
+            if lo[axis] <= c && c < hi[axis] {
+                let lateral = clip_to_box(pts, lo, hi, Some(axis));
+                if !lateral.is_empty() {
+                    surface += area_vector(&lateral).length();
+                }
+            }
+        } else if !clipped.is_empty() {
+            surface += area_vector(&clipped).length();
+        }
+    }
+    for k in 0..3 {
+        if vertices.iter().all(|p| p[k] <= hi[k]) {
+            continue;
+        }
+        let mut e = [0.0; 3];
+        e[k] = 1.0;
+        if let Some(cap) = plane_section(vertices, faces, e, hi[k]) {
+            let mut pts: Vec<DVec3> = cap.vertices.iter().map(|&p| v(p)).collect();
+            for p in &mut pts {
+                p[k] = hi[k];
+            }
+            let cap = clip_to_box(pts, lo, hi, Some(k));
+            if !cap.is_empty() {
+                volume += (hi[k] - lo[k]) * area_vector(&cap).dot(DVec3::from_array(e)).abs() / 3.0;
+            }
+        }
+    }
+    (volume, surface)
+}
+
+/// The planes of the faces of a convex polyhedron (`vertices` in world coordinates and its `faces`): for
+/// each face its outward unit normal n and offset c, the body being {x : n·x ≤ c for every face}.
+pub fn face_planes(vertices: &[[f64; 3]], faces: &[Vec<u32>]) -> Vec<([f64; 3], f64)> {
+    faces
+        .iter()
+        .filter_map(|face| {
+            let pts: Vec<DVec3> = face.iter().map(|&i| v(vertices[i as usize])).collect();
+            let n = area_vector(&pts).normalize_or_zero();
+            let centre = pts.iter().fold(DVec3::ZERO, |a, &p| a + p) / pts.len() as f64;
+            (n != DVec3::ZERO).then(|| (n.to_array(), n.dot(centre)))
+        })
+        .collect()
+}
+
+/// The interval of t where the line x = origin + t·e_axis runs inside the convex body of the `planes`
+/// ([`face_planes`]): None when it misses the body.
+pub fn axis_chord(planes: &[([f64; 3], f64)], origin: [f64; 3], axis: usize) -> Option<(f64, f64)> {
+    let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
+    for (n, c) in planes {
+        let room = c - v(*n).dot(v(origin));
+        let a = n[axis];
+        if a > 0.0 {
+            t1 = t1.min(room / a);
+        } else if a < 0.0 {
+            t0 = t0.max(room / a);
+        } else if room < 0.0 {
+            return None;
+        }
+    }
+    (t1 > t0).then_some((t0, t1))
+}
+
 impl Polyhedron {
     /// The mean caliper diameter b̄ (the mean width over isotropic directions) of the convex polyhedron:
     /// b̄ = M/(2π) with the integral of mean curvature M = ½ Σ_edges ℓₑ (π − θₑ), θₑ the interior dihedral
@@ -885,6 +1007,95 @@ mod tests {
             .map(|&(a, b)| slab_surface(&c.vertices, &c.faces, [0.0, 0.0, 1.0], a, b))
             .sum();
         assert!((total - 6.0).abs() < 1e-12, "{total}");
+    }
+
+    #[test]
+    fn the_part_of_a_body_inside_a_box_is_exact() {
+        let c = unit_cube();
+        // [0.25, 0.75] × [−1, 0.5] × [0.5, 2]: a 0.5 × 0.5 × 0.5 block; its surface on the cube is the
+        // quarter squares of the faces y = 0 and z = 1 (the faces x = 0 and x = 1, normal to the slab axis,
+        // lie outside [0.25, 0.75)).
+        let (vol, surf) = box_volume_surface(
+            &c.vertices,
+            &c.faces,
+            [0.25, -1.0, 0.5],
+            [0.75, 0.5, 2.0],
+            0,
+        );
+        assert!(
+            (vol - 0.125).abs() < 1e-12 && (surf - 0.5).abs() < 1e-12,
+            "{vol} {surf}"
+        );
+        // A face normal to the axis counts in the slab that starts at it, not in the one ending there.
+        let (_, below) = box_volume_surface(&c.vertices, &c.faces, [-1.0; 3], [0.0, 2.0, 2.0], 0);
+        let (_, above) =
+            box_volume_surface(&c.vertices, &c.faces, [0.0, -1.0, -1.0], [0.5, 2.0, 2.0], 0);
+        assert_eq!(below, 0.0);
+        assert!((above - 3.0).abs() < 1e-12, "{above}");
+        // The cube turned 45° about z, centred at the origin: the window y ≥ 0 holds half of it, and half of
+        // its surface.
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        let turned: Vec<[f64; 3]> = c
+            .vertices
+            .iter()
+            .map(|p| {
+                let (x, y) = (p[0] - 0.5, p[1] - 0.5);
+                [h * (x - y), h * (x + y), p[2] - 0.5]
+            })
+            .collect();
+        let (vol, surf) =
+            box_volume_surface(&turned, &c.faces, [-1.0, 0.0, -1.0], [1.0, 1.0, 1.0], 2);
+        assert!(
+            (vol - 0.5).abs() < 1e-12 && (surf - 3.0).abs() < 1e-12,
+            "{vol} {surf}"
+        );
+        // A tilted body cut by a grid of boxes (slabs along x, the window in quarters): the pieces sum to the
+        // whole volume and surface, and with a window around the body each slab is [`slab_volume`]'s.
+        let (_, p) = tilted_body();
+        let (volume, surface) = (p.mass_properties().volume, p.surface_area());
+        let (mut vs, mut ss) = (0.0, 0.0);
+        for i in 0..9 {
+            let (a, b) = (0.5 + i as f64, 1.5 + i as f64);
+            for (y, z) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+                let lo = [a, [-9.0, -2.1][y], [-9.0, 0.7][z]];
+                let hi = [b, [-2.1, 9.0][y], [0.7, 9.0][z]];
+                let (vol, surf) = box_volume_surface(&p.vertices, &p.faces, lo, hi, 0);
+                vs += vol;
+                ss += surf;
+            }
+            let (vol, surf) =
+                box_volume_surface(&p.vertices, &p.faces, [a, -9.0, -9.0], [b, 9.0, 9.0], 0);
+            let n = [1.0, 0.0, 0.0];
+            assert!((vol - slab_volume(&p.vertices, &p.faces, n, a, b)).abs() < 1e-12 * volume);
+            assert!((surf - slab_surface(&p.vertices, &p.faces, n, a, b)).abs() < 1e-12 * surface);
+        }
+        assert!((vs - volume).abs() < 1e-12 * volume, "{vs} vs {volume}");
+        assert!((ss - surface).abs() < 1e-12 * surface, "{ss} vs {surface}");
+    }
+
+    #[test]
+    fn lines_along_an_axis_cross_the_body_between_its_faces() {
+        let c = unit_cube();
+        let planes = face_planes(&c.vertices, &c.faces);
+        assert_eq!(planes.len(), 6);
+        let (a, b) = axis_chord(&planes, [0.0, 0.5, 0.25], 0).unwrap();
+        assert!(a.abs() < 1e-12 && (b - 1.0).abs() < 1e-12);
+        assert_eq!(axis_chord(&planes, [0.0, 1.5, 0.25], 0), None);
+        // The cube turned 45° about z: along x through its centre, the diagonal √2 of the square.
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        let turned: Vec<[f64; 3]> = c
+            .vertices
+            .iter()
+            .map(|p| {
+                let (x, y) = (p[0] - 0.5, p[1] - 0.5);
+                [h * (x - y), h * (x + y), p[2]]
+            })
+            .collect();
+        let (a, b) = axis_chord(&face_planes(&turned, &c.faces), [0.0, 0.0, 0.5], 0).unwrap();
+        assert!((a + h).abs() < 1e-12 && (b - h).abs() < 1e-12, "{a} {b}");
+        // Off the centre by s: 2(h − s).
+        let (a, b) = axis_chord(&face_planes(&turned, &c.faces), [0.0, 0.2, 0.5], 0).unwrap();
+        assert!((b - a - 2.0 * (h - 0.2)).abs() < 1e-12);
     }
 
     #[test]

@@ -28,12 +28,38 @@
 //! spheres (the packer's output) and count overlapped volume and covered surface twice where spheres
 //! overlap; the section columns are exact in both cases.
 //!
+//! **Convex grains** (a packing with [`Packing::grains`]; grain i's world vertices are c + 2r·R(q)·v,
+//! [`crate::geometry::polyhedron`]) are measured as exactly, through the same pipeline (the `Bodies` of
+//! a packing: what a plane cuts out of particle i and what a slab holds of it):
+//!
+//! * the plane cuts a grain in a convex polygon ([`plane_section`]); its area inside the window is the
+//!   polygon clipped to the window (Sutherland–Hodgman), its perimeter inside the window the sum of its
+//!   edges' parts inside it (Liang–Barsky), the window's own edges not counted
+//!   ([`crate::geometry::polygon`]);
+//! * the slab's solid volume and surface are each grain's volume and surface inside the box slab ×
+//!   window ([`box_volume_surface`]: the faces clipped to it, the volume by the divergence theorem), exact
+//!   also for a grain that crosses the window's lateral boundary (no quadrature is needed: the clipped
+//!   solid is again a convex polyhedron);
+//! * size fractions go by the equivalent-volume diameter 2r;
+//! * the point and line sampling test points against the polygons and cut the test lines at their edges
+//!   (a line meets a convex polygon in one chord).
+//!
+//! Overlap: the grains' measures are summed, not united. The packers let two grains penetrate by at most
+//! `max_overlap` times the smaller equivalent radius, so they share at most a thin lens: its section area
+//! counts twice in A_A (and in the per-fraction areas), its volume twice in the slab V_V, and the parts
+//! of each boundary inside the other grain count in L_A and the slab S_V. The point and line sampling
+//! see the union (a point inside two grains is one hit; chords are merged). Spheres are measured as a
+//! union on the sections (above), as a sum in the slabs.
+//!
 //! The parallel-section estimate S_V = (4/π)L_A assumes isotropy. Within about one particle radius of a
 //! wall sections parallel to it are not isotropic samples (no sphere centre lies closer to the wall than
 //! its radius, so a plane there cuts spheres only below their equators, never at uniformly distributed
 //! heights), so (4/π)L_A differs from the true slab surface density there: for a Boolean
 //! model next to a wall it is 37 % of the truth at z = 0.1 R, 63 % at 0.3 R and 100 % only from z ≈ R on
 //! (docs/src/validation.md, "Boolean model next to a wall"). The ratio is reported (`surface_density_ratio`).
+//! Grains near a wall are not isotropic either: they cannot pass through it, and their flat faces and
+//! long axes lie along it; the guide measures the ratio on compacted cement grains
+//! (docs/src/packing/shapes.md, "Sections of grains").
 //!
 //! Experimental sampling is simulated on the same planes: a square grid of points (point fraction P_P) and
 //! test lines along both in-plane axes (intercept density P_L, boundary crossings per µm of line; lineal
@@ -46,8 +72,9 @@
 //! distance from which on the normalised profile (pooled over a moving window of `itz_smoothing` µm) stays
 //! within ±tolerance of 1 all the way to the bulk region.
 //!
-//! Work is O(N + number of sphere–plane cuts): spheres are bucketed by the slabs they cross; rows run in
-//! parallel and each sums in sphere order, so results do not depend on the thread count. Lengths in µm.
+//! Work is O(N + number of particle–plane cuts): particles are bucketed by the slabs that their extent
+//! along the axis crosses (a sphere's diameter, a grain's vertices' span); rows run in parallel and each
+//! sums in particle order, so results do not depend on the thread count. Lengths in µm.
 
 use std::f64::consts::PI;
 use std::sync::OnceLock;
@@ -61,7 +88,9 @@ use serde::Serialize;
 use crate::base::error::{Error, Result};
 use crate::geometry::grid::CellGrid;
 use crate::geometry::interface::Walls;
-use crate::geometry::packing::Packing;
+use crate::geometry::packing::{Grains, Packing};
+use crate::geometry::polygon;
+use crate::geometry::polyhedron::{box_volume_surface, plane_section};
 
 /// Resolved settings of a sectioning (every default filled in).
 #[derive(Debug, Clone, PartialEq)]
@@ -793,7 +822,18 @@ pub fn analyse(packing: &Packing, settings: &Settings) -> Result<Profile> {
             message: format!("{key}: {message}"),
         })?;
     let frame = Frame::new(packing, settings.axis, settings.side_margin_um);
-    let data = Spheres::new(packing, &frame, settings);
+    Ok(match &packing.grains {
+        None => profile(&Spheres::new(packing, &frame, settings), frame, settings),
+        Some(grains) => profile(
+            &GrainBodies::new(packing, grains, &frame, settings),
+            frame,
+            settings,
+        ),
+    })
+}
+
+/// The profile of the particles `data` (spheres or grains) on the planes and slabs of `settings`.
+fn profile<B: Bodies>(data: &B, frame: Frame, settings: &Settings) -> Profile {
     let n_rows = frame.rows(settings);
     let h = settings.spacing_um;
     // Bucket the spheres by the slabs they meet: unit 2j + side (side 0: first wall, 1: second wall).
@@ -817,9 +857,9 @@ pub fn analyse(packing: &Packing, settings: &Settings) -> Result<Profile> {
         (a <= b).then_some((a, b))
     };
     let mut counts = vec![0u32; 2 * n_rows + 1];
-    let mut spans = Vec::with_capacity(data.x.len());
-    for i in 0..data.x.len() {
-        let (x, r) = (data.x[i], data.r[i]);
+    let mut spans = Vec::with_capacity(data.count());
+    for i in 0..data.count() {
+        let (x, r) = data.reach(i);
         let s = frame.walls.spans(x, r).map(|(z1, z2)| span(z1, z2));
         for (side, sp) in s.iter().enumerate() {
             if let Some((a, b)) = sp {
@@ -862,10 +902,14 @@ pub fn analyse(packing: &Packing, settings: &Settings) -> Result<Profile> {
                     &members[counts[2 * j + side] as usize..counts[2 * j + side + 1] as usize];
                 let plane = frame.walls.plane(side, d);
                 let (za, zb) = frame.walls.slab(side, a, b);
+                row.slab_volume_um3 += frame.window_area() * (zb - za).max(0.0);
                 data.slab(unit, za, zb, &frame, &mut row);
                 if side == 0 || !frame.walls.single_plane(d) {
                     let plane_index = (2 * j + side) as u64;
-                    data.plane(unit, plane, plane_index, &frame, settings, &mut row);
+                    row.planes += 1;
+                    row.window_area_um2 += frame.window_area();
+                    let cuts = data.plane(unit, plane, &frame, &mut row);
+                    sample(&cuts, plane_index, &frame, settings, &mut row);
                 }
             }
             row
@@ -884,14 +928,109 @@ pub fn analyse(packing: &Packing, settings: &Settings) -> Result<Profile> {
         bulk_rows += 1;
     }
     bulk.distance_um = settings.bulk_from_um;
-    Ok(Profile {
+    Profile {
         settings: settings.clone(),
         frame,
         fractions,
         rows,
         bulk,
         bulk_rows,
-    })
+    }
+}
+
+/// The particles of a packing as the sections see them, one impl for spheres and one for convex grains,
+/// so that the bucketing, the rows, the slabs' window volume and the sampling are one pipeline.
+trait Bodies: Sync {
+    /// What a plane cuts out of one particle (a circle, a polygon).
+    type Cut: Chords;
+    fn count(&self) -> usize;
+    /// The centre and half-extent of particle i along the axis (which slabs it can meet).
+    fn reach(&self, i: usize) -> (f64, f64);
+    /// Adds the solid volume and surface of the particles in `unit` inside the slab [za, zb] (along the
+    /// axis) and the window to `row` (total and per fraction).
+    fn slab(&self, unit: &[u32], za: f64, zb: f64, f: &Frame, row: &mut SectionRow);
+    /// Adds the exact section measurements of the particles in `unit` on the plane at `pos` (sections,
+    /// area and perimeter inside the window, total and per fraction) to `row`; returns the cuts that meet
+    /// the window, for the point and line sampling.
+    fn plane(&self, unit: &[u32], pos: f64, f: &Frame, row: &mut SectionRow) -> Vec<Self::Cut>;
+}
+
+/// A particle's section on a plane, for the point and line sampling, in window coordinates (u, v).
+/// Direction 0 is the test lines of constant v (running along u), direction 1 those of constant u.
+trait Chords {
+    /// The centre and half-width of the section's extent across the lines of direction `dir` (in v for
+    /// dir 0, in u for dir 1).
+    fn extent(&self, dir: usize) -> (f64, f64);
+    /// The section's chord on the line of direction `dir` at coordinate `t` (v = t for dir 0, u = t for
+    /// dir 1): its centre and half-length along the line, None when the line misses it.
+    fn chord(&self, dir: usize, t: f64) -> Option<(f64, f64)>;
+}
+
+impl Chords for Circle {
+    fn extent(&self, dir: usize) -> (f64, f64) {
+        if dir == 0 {
+            (self.v, self.rho)
+        } else {
+            (self.u, self.rho)
+        }
+    }
+    fn chord(&self, dir: usize, t: f64) -> Option<(f64, f64)> {
+        let (across, along) = if dir == 0 {
+            (self.v, self.u)
+        } else {
+            (self.u, self.v)
+        };
+        let d = t - across;
+        let hc2 = self.rho * self.rho - d * d;
+        (hc2 > 0.0).then(|| (along, hc2.sqrt()))
+    }
+}
+
+/// A convex polygon (a grain's section) in window coordinates, with its bounding box.
+#[derive(Debug, Clone)]
+struct Polygon {
+    corners: Vec<[f64; 2]>,
+    lo: [f64; 2],
+    hi: [f64; 2],
+}
+
+impl Polygon {
+    fn new(corners: Vec<[f64; 2]>) -> Polygon {
+        let (lo, hi) = polygon::bounds(&corners);
+        Polygon { corners, lo, hi }
+    }
+}
+
+impl Chords for Polygon {
+    fn extent(&self, dir: usize) -> (f64, f64) {
+        let k = 1 - dir;
+        (
+            0.5 * (self.lo[k] + self.hi[k]),
+            0.5 * (self.hi[k] - self.lo[k]),
+        )
+    }
+    fn chord(&self, dir: usize, t: f64) -> Option<(f64, f64)> {
+        polygon::chord(&self.corners, dir, t).map(|(a, b)| (0.5 * (a + b), 0.5 * (b - a)))
+    }
+}
+
+/// Size fraction of each particle by its (equivalent-volume) diameter 2r: k with d_k ≤ d < d_{k+1}, the
+/// last one including its upper edge; [`NO_FRACTION`] outside the edges.
+fn fractions_of(packing: &Packing, s: &Settings) -> Vec<u32> {
+    let edges = &s.fractions_um;
+    packing
+        .spheres
+        .iter()
+        .map(|b| {
+            let d = 2.0 * b.radius;
+            let last = edges.len() - 1;
+            if d < edges[0] || d > edges[last] {
+                NO_FRACTION
+            } else {
+                (edges.partition_point(|e| *e <= d).clamp(1, last) - 1) as u32
+            }
+        })
+        .collect()
 }
 
 /// The spheres in section coordinates: position along the axis, in-plane position relative to the
@@ -911,19 +1050,7 @@ const NO_FRACTION: u32 = u32::MAX;
 impl Spheres {
     fn new(packing: &Packing, f: &Frame, s: &Settings) -> Spheres {
         let sp = &packing.spheres;
-        let edges = &s.fractions_um;
-        let fraction = sp
-            .iter()
-            .map(|b| {
-                let d = 2.0 * b.radius;
-                let last = edges.len() - 1;
-                if d < edges[0] || d > edges[last] {
-                    NO_FRACTION
-                } else {
-                    (edges.partition_point(|e| *e <= d).clamp(1, last) - 1) as u32
-                }
-            })
-            .collect();
+        let fraction = fractions_of(packing, s);
         let mut overlap_start = vec![0u32];
         let mut overlaps = Vec::new();
         if !sp.is_empty() {
@@ -973,10 +1100,20 @@ impl Spheres {
             index: i as u32,
         })
     }
+}
 
-    /// Adds the slab [za, zb] (along the axis) measurements of the spheres in `unit` to `row`.
+impl Bodies for Spheres {
+    type Cut = Circle;
+
+    fn count(&self) -> usize {
+        self.x.len()
+    }
+
+    fn reach(&self, i: usize) -> (f64, f64) {
+        (self.x[i], self.r[i])
+    }
+
     fn slab(&self, unit: &[u32], za: f64, zb: f64, f: &Frame, row: &mut SectionRow) {
-        row.slab_volume_um3 += f.window_area() * (zb - za).max(0.0);
         for &i in unit {
             let i = i as usize;
             let (volume, surface) = sphere_in_slab(
@@ -995,16 +1132,7 @@ impl Spheres {
         }
     }
 
-    /// Adds one plane's exact and sampled measurements to `row`.
-    fn plane(
-        &self,
-        unit: &[u32],
-        pos: f64,
-        plane_index: u64,
-        f: &Frame,
-        s: &Settings,
-        row: &mut SectionRow,
-    ) {
+    fn plane(&self, unit: &[u32], pos: f64, f: &Frame, row: &mut SectionRow) -> Vec<Circle> {
         let (w, h) = (f.width, f.height);
         let circles: Vec<Circle> = unit
             .iter()
@@ -1013,8 +1141,6 @@ impl Spheres {
                 c.u + c.rho > 0.0 && c.u - c.rho < w && c.v + c.rho > 0.0 && c.v - c.rho < h
             })
             .collect();
-        row.planes += 1;
-        row.window_area_um2 += w * h;
         row.particle_sections += circles.len() as u64;
         let groups = 1 + row.fractions.len();
         let mut right = vec![Vec::new(); groups];
@@ -1074,90 +1200,195 @@ impl Spheres {
                 row.fractions[g - 1].area_um2 += area;
             }
         }
-        self.sample(&circles, plane_index, f, s, row);
+        circles
+    }
+}
+
+/// Point counting and line intercepts on one plane (the sections `cuts` of the particles that meet the
+/// window), with random grid offsets from the seed: a point hits when it lies in some section, a line's
+/// covered length and crossings are those of the union of its chords.
+fn sample<C: Chords>(cuts: &[C], plane_index: u64, f: &Frame, s: &Settings, row: &mut SectionRow) {
+    let (w, h) = (f.width, f.height);
+    let mut rng = ChaCha8Rng::seed_from_u64(
+        s.seed ^ 0x5EC7_105E_C710_5EC7 ^ plane_index.wrapping_mul(0x9E37_79B9_7F4A_7C15),
+    );
+    let n = s.points_per_side;
+    let (su, sv) = (w / n as f64, h / n as f64);
+    let (ou, ov): (f64, f64) = (rng.random::<f64>() * su, rng.random::<f64>() * sv);
+    let mut hit = vec![false; n * n];
+    let index_range = |c: f64, reach: f64, origin: f64, step: f64, count: usize| {
+        let a = ((c - reach - origin) / step).ceil().max(0.0) as usize;
+        let b = ((c + reach - origin) / step).floor();
+        (
+            a,
+            if b < 0.0 {
+                None
+            } else {
+                Some((b as usize).min(count - 1))
+            },
+        )
+    };
+    for c in cuts {
+        let (cv, reach) = c.extent(0);
+        let (b0, b1) = index_range(cv, reach, ov, sv, n);
+        let Some(b1) = b1 else { continue };
+        for b in b0..=b1 {
+            let Some((cu, hc)) = c.chord(0, ov + b as f64 * sv) else {
+                continue;
+            };
+            let (a0, a1) = index_range(cu, hc, ou, su, n);
+            let Some(a1) = a1 else { continue };
+            for a in a0..=a1 {
+                if (ou + a as f64 * su - cu).abs() < hc {
+                    hit[b * n + a] = true;
+                }
+            }
+        }
+    }
+    row.points += (n * n) as u64;
+    row.point_hits += hit.iter().filter(|x| **x).count() as u64;
+    let m = s.lines_per_direction;
+    let (lu, lv) = (w / m as f64, h / m as f64);
+    let (ou, ov): (f64, f64) = (rng.random::<f64>() * lu, rng.random::<f64>() * lv);
+    // Lines of constant v (running along u) and of constant u (running along v).
+    let mut along_u = vec![Vec::new(); m];
+    let mut along_v = vec![Vec::new(); m];
+    for c in cuts {
+        for (dir, lines, origin, step) in [(0, &mut along_u, ov, lv), (1, &mut along_v, ou, lu)] {
+            let (centre_across, reach) = c.extent(dir);
+            let (k0, k1) = index_range(centre_across, reach, origin, step, m);
+            let Some(k1) = k1 else { continue };
+            for (k, line) in lines.iter_mut().enumerate().take(k1 + 1).skip(k0) {
+                if let Some((centre_along, hc)) = c.chord(dir, origin + k as f64 * step) {
+                    line.push((centre_along - hc, centre_along + hc));
+                }
+            }
+        }
+    }
+    for (lines, length) in [(&mut along_u, w), (&mut along_v, h)] {
+        for line in lines.iter_mut() {
+            let (covered, crossings) = merged(line, 0.0, length);
+            row.line_covered_um += covered;
+            row.intercepts += crossings;
+        }
+        row.line_length_um += m as f64 * length;
+    }
+}
+
+/// The convex grains of a packing in section coordinates: each grain's world vertices as (position along
+/// the axis, u, v), u and v relative to the window corner (a cyclic permutation of x, y, z, so the faces
+/// stay counter-clockwise seen from outside), its extent along the axis, its faces and its size fraction.
+struct GrainBodies<'a> {
+    vertices: Vec<[f64; 3]>,
+    /// Grain i's vertices are vertices[start[i]..start[i + 1]].
+    start: Vec<usize>,
+    faces: Vec<&'a [Vec<u32>]>,
+    /// Centre and half-extent along the axis.
+    x: Vec<f64>,
+    r: Vec<f64>,
+    fraction: Vec<u32>,
+}
+
+impl<'a> GrainBodies<'a> {
+    fn new(packing: &Packing, grains: &'a Grains, f: &Frame, s: &Settings) -> GrainBodies<'a> {
+        let mut vertices = Vec::new();
+        let mut start = vec![0];
+        let (mut x, mut r) = (Vec::new(), Vec::new());
+        for (sp, pose) in packing.spheres.iter().zip(&grains.poses) {
+            let shape = &grains.shapes[pose.shape as usize];
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for w in shape.world_vertices(sp.center, sp.radius, pose.q) {
+                lo = lo.min(w[f.axis]);
+                hi = hi.max(w[f.axis]);
+                vertices.push([w[f.axis], w[f.p] - f.u0, w[f.q] - f.v0]);
+            }
+            start.push(vertices.len());
+            x.push(0.5 * (lo + hi));
+            r.push(0.5 * (hi - lo));
+        }
+        GrainBodies {
+            vertices,
+            start,
+            faces: grains
+                .poses
+                .iter()
+                .map(|pose| grains.shapes[pose.shape as usize].faces.as_slice())
+                .collect(),
+            x,
+            r,
+            fraction: fractions_of(packing, s),
+        }
     }
 
-    /// Point counting and line intercepts on one plane, with random grid offsets from the seed.
-    fn sample(
-        &self,
-        circles: &[Circle],
-        plane_index: u64,
-        f: &Frame,
-        s: &Settings,
-        row: &mut SectionRow,
-    ) {
+    fn vertices(&self, i: usize) -> &[[f64; 3]] {
+        &self.vertices[self.start[i]..self.start[i + 1]]
+    }
+
+    /// The polygon in which the plane at `pos` along the axis cuts grain i, in window coordinates.
+    fn section(&self, i: usize, pos: f64) -> Option<Polygon> {
+        if (pos - self.x[i]).abs() >= self.r[i] {
+            return None;
+        }
+        let s = plane_section(self.vertices(i), self.faces[i], [1.0, 0.0, 0.0], pos)?;
+        Some(Polygon::new(
+            s.vertices.iter().map(|p| [p[1], p[2]]).collect(),
+        ))
+    }
+}
+
+impl Bodies for GrainBodies<'_> {
+    type Cut = Polygon;
+
+    fn count(&self) -> usize {
+        self.x.len()
+    }
+
+    fn reach(&self, i: usize) -> (f64, f64) {
+        (self.x[i], self.r[i])
+    }
+
+    fn slab(&self, unit: &[u32], za: f64, zb: f64, f: &Frame, row: &mut SectionRow) {
+        for &i in unit {
+            let i = i as usize;
+            let (volume, surface) = box_volume_surface(
+                self.vertices(i),
+                self.faces[i],
+                [za, 0.0, 0.0],
+                [zb, f.width, f.height],
+                0,
+            );
+            row.slab_solid_um3 += volume;
+            row.slab_surface_um2 += surface;
+            if let Some(fr) = row.fractions.get_mut(self.fraction[i] as usize) {
+                fr.slab_solid_um3 += volume;
+            }
+        }
+    }
+
+    fn plane(&self, unit: &[u32], pos: f64, f: &Frame, row: &mut SectionRow) -> Vec<Polygon> {
         let (w, h) = (f.width, f.height);
-        let mut rng = ChaCha8Rng::seed_from_u64(
-            s.seed ^ 0x5EC7_105E_C710_5EC7 ^ plane_index.wrapping_mul(0x9E37_79B9_7F4A_7C15),
-        );
-        let n = s.points_per_side;
-        let (su, sv) = (w / n as f64, h / n as f64);
-        let (ou, ov): (f64, f64) = (rng.random::<f64>() * su, rng.random::<f64>() * sv);
-        let mut hit = vec![false; n * n];
-        let index_range = |c: f64, reach: f64, origin: f64, step: f64, count: usize| {
-            let a = ((c - reach - origin) / step).ceil().max(0.0) as usize;
-            let b = ((c + reach - origin) / step).floor();
-            (
-                a,
-                if b < 0.0 {
-                    None
-                } else {
-                    Some((b as usize).min(count - 1))
-                },
-            )
-        };
-        for c in circles {
-            let (b0, b1) = index_range(c.v, c.rho, ov, sv, n);
-            let Some(b1) = b1 else { continue };
-            for b in b0..=b1 {
-                let dv = ov + b as f64 * sv - c.v;
-                let hc2 = c.rho * c.rho - dv * dv;
-                if hc2 <= 0.0 {
-                    continue;
-                }
-                let hc = hc2.sqrt();
-                let (a0, a1) = index_range(c.u, hc, ou, su, n);
-                let Some(a1) = a1 else { continue };
-                for a in a0..=a1 {
-                    if (ou + a as f64 * su - c.u).abs() < hc {
-                        hit[b * n + a] = true;
-                    }
-                }
+        let mut cuts = Vec::new();
+        for &i in unit {
+            let Some(poly) = self.section(i as usize, pos) else {
+                continue;
+            };
+            if poly.hi[0] <= 0.0 || poly.lo[0] >= w || poly.hi[1] <= 0.0 || poly.lo[1] >= h {
+                continue;
             }
-        }
-        row.points += (n * n) as u64;
-        row.point_hits += hit.iter().filter(|x| **x).count() as u64;
-        let m = s.lines_per_direction;
-        let (lu, lv) = (w / m as f64, h / m as f64);
-        let (ou, ov): (f64, f64) = (rng.random::<f64>() * lu, rng.random::<f64>() * lv);
-        // Lines of constant v (running along u) and of constant u (running along v).
-        let mut along_u = vec![Vec::new(); m];
-        let mut along_v = vec![Vec::new(); m];
-        for c in circles {
-            for (lines, centre_across, centre_along, origin, step) in [
-                (&mut along_u, c.v, c.u, ov, lv),
-                (&mut along_v, c.u, c.v, ou, lu),
-            ] {
-                let (k0, k1) = index_range(centre_across, c.rho, origin, step, m);
-                let Some(k1) = k1 else { continue };
-                for (k, line) in lines.iter_mut().enumerate().take(k1 + 1).skip(k0) {
-                    let t = origin + k as f64 * step - centre_across;
-                    let hc2 = c.rho * c.rho - t * t;
-                    if hc2 > 0.0 {
-                        let hc = hc2.sqrt();
-                        line.push((centre_along - hc, centre_along + hc));
-                    }
-                }
+            let area = polygon::area(&polygon::clip_to_rect(&poly.corners, w, h));
+            if area <= 0.0 {
+                continue;
             }
-        }
-        for (lines, length) in [(&mut along_u, w), (&mut along_v, h)] {
-            for line in lines.iter_mut() {
-                let (covered, crossings) = merged(line, 0.0, length);
-                row.line_covered_um += covered;
-                row.intercepts += crossings;
+            row.particle_sections += 1;
+            row.area_um2 += area;
+            row.perimeter_um += polygon::perimeter_in_rect(&poly.corners, w, h);
+            if let Some(fr) = row.fractions.get_mut(self.fraction[i as usize] as usize) {
+                fr.particle_sections += 1;
+                fr.area_um2 += area;
             }
-            row.line_length_um += m as f64 * length;
+            cuts.push(poly);
         }
+        cuts
     }
 }
 
@@ -1904,6 +2135,193 @@ mod tests {
         s.fractions_um = e;
         let sp = Spheres::new(&p, &Frame::new(&p, 0, 0.0), &s);
         assert_eq!(sp.fraction, vec![1, 4, NO_FRACTION]);
+    }
+
+    /// A packing of cubes of edge `edge` (µm) at `centre`s, turned by `q`, in a box of edge 10: the body
+    /// is the cube of volume π/6 (edge a = (π/6)^⅓), so r = edge / (2a).
+    fn cubes(items: &[([f64; 3], f64, [f64; 4])]) -> Packing {
+        use crate::geometry::packing::Pose;
+        use crate::geometry::polyhedron::Polyhedron;
+        let a = (PI / 6.0).cbrt();
+        let corners: Vec<[f64; 3]> = (0..8)
+            .map(|i| [0, 1, 2].map(|k| if i >> k & 1 == 1 { 0.5 * a } else { -0.5 * a }))
+            .collect();
+        let shape = Polyhedron::hull(&corners).unwrap();
+        let mut p = packing(
+            10.0,
+            &items
+                .iter()
+                .map(|(c, e, _)| (*c, e / (2.0 * a)))
+                .collect::<Vec<_>>(),
+        );
+        p.grains = Some(Grains {
+            shapes: vec![shape],
+            poses: items
+                .iter()
+                .map(|(_, _, q)| Pose { shape: 0, q: *q })
+                .collect(),
+        });
+        p
+    }
+
+    const UPRIGHT: [f64; 4] = [1.0, 0.0, 0.0, 0.0];
+
+    #[test]
+    fn a_cube_grain_has_exact_sections_and_slabs() {
+        // The unit cube x ∈ [1.6, 2.6] (y, z ∈ [4.5, 5.5]); planes at 0.25 + 0.5 j, slabs 0.5 wide.
+        let p = cubes(&[([2.1, 5.0, 5.0], 1.0, UPRIGHT)]);
+        let prof = analyse(&p, &settings(0.5, 0.25)).unwrap();
+        for r in &prof.rows {
+            let inside = (1.6..2.6).contains(&r.distance_um);
+            assert_eq!(r.particle_sections, u64::from(inside), "{r:?}");
+            let (area, perimeter) = if inside { (1.0, 4.0) } else { (0.0, 0.0) };
+            assert!(
+                (r.area_um2 - area).abs() < 1e-12 && (r.perimeter_um - perimeter).abs() < 1e-12
+            );
+            assert!((r.area_fraction().unwrap() - area / 200.0).abs() < 1e-14);
+        }
+        // Slab [1.5, 2.0]: 0.4 of the cube, its face x = 1.6 and four side strips 0.4 high; [2.0, 2.5]:
+        // half the cube and four strips; [2.5, 3.0]: 0.1, the face x = 2.6 and strips 0.1 high.
+        for (d, solid, surface) in [(1.75, 0.4, 2.6), (2.25, 0.5, 2.0), (2.75, 0.1, 1.4)] {
+            let r = prof.rows.iter().find(|r| r.distance_um == d).unwrap();
+            assert!(
+                (r.slab_solid_um3 - solid).abs() < 1e-12,
+                "{d}: {}",
+                r.slab_solid_um3
+            );
+            assert!(
+                (r.slab_surface_um2 - surface).abs() < 1e-12,
+                "{d}: {}",
+                r.slab_surface_um2
+            );
+            assert!((r.slab_volume_um3 - 100.0).abs() < 1e-12);
+            assert!((r.fractions[0].slab_solid_um3 - solid).abs() < 1e-12);
+        }
+        // Cavalieri: the slabs hold the whole cube, volume 1 and surface 6.
+        let solid: f64 = prof.rows.iter().map(|r| r.slab_solid_um3).sum();
+        let surface: f64 = prof.rows.iter().map(|r| r.slab_surface_um2).sum();
+        assert!(
+            (solid - 1.0).abs() < 1e-12 && (surface - 6.0).abs() < 1e-12,
+            "{solid} {surface}"
+        );
+        // Equivalent diameter (6/π)^⅓ = 1.24 µm: fraction 0 of [1, 3].
+        let r = prof.rows.iter().find(|r| r.distance_um == 2.25).unwrap();
+        assert_eq!(r.fractions[0].particle_sections, 1);
+        assert!((r.fractions[0].area_um2 - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_cube_on_its_body_diagonal_is_cut_in_the_regular_hexagon() {
+        // The body diagonal (1, 1, 1) turned onto x; the plane through the centre (x = 5, the box's middle
+        // plane) cuts the regular hexagon of side √2/2: area 3√3/4, perimeter 3√2.
+        let from = glamx::DVec3::ONE.normalize();
+        let q = glamx::DQuat::from_rotation_arc(from, glamx::DVec3::X);
+        let p = cubes(&[([5.0, 5.0, 5.0], 1.0, [q.w, q.x, q.y, q.z])]);
+        let prof = analyse(&p, &settings(0.5, 0.0)).unwrap();
+        let r = prof.rows.last().unwrap();
+        assert_eq!((r.distance_um, r.planes), (5.0, 1));
+        assert!(
+            (r.area_um2 - 0.75 * 3f64.sqrt()).abs() < 1e-12,
+            "{}",
+            r.area_um2
+        );
+        assert!((r.perimeter_um - 3.0 * 2f64.sqrt()).abs() < 1e-12);
+        // Off the centre by t/√3 along the diagonal, t < 1 from a corner: the triangle of side t√2.
+        let p = cubes(&[(
+            [5.0 + 0.4 * 3f64.sqrt(), 5.0, 5.0],
+            1.0,
+            [q.w, q.x, q.y, q.z],
+        )]);
+        let prof = analyse(&p, &settings(0.5, 0.0)).unwrap();
+        let r = prof.rows.last().unwrap();
+        let t = 1.5 - 1.2;
+        assert!(
+            (r.area_um2 - 3f64.sqrt() / 2.0 * t * t).abs() < 1e-12,
+            "{}",
+            r.area_um2
+        );
+        assert!((r.perimeter_um - 3.0 * 2f64.sqrt() * t).abs() < 1e-12);
+        // The slabs tile the cube: volume 1, surface 6 (the slabs are folded: both halves of the box).
+        let solid: f64 = prof.rows.iter().map(|r| r.slab_solid_um3).sum();
+        let surface: f64 = prof.rows.iter().map(|r| r.slab_surface_um2).sum();
+        assert!(
+            (solid - 1.0).abs() < 1e-12 && (surface - 6.0).abs() < 1e-12,
+            "{solid} {surface}"
+        );
+    }
+
+    #[test]
+    fn grains_crossing_the_window_edge_are_clipped_exactly() {
+        // Window y, z ∈ [1, 9] (side margin 1). The unit cube y ∈ [0.75, 1.75]: 0.75 of each section inside,
+        // its boundary there 0.75 + 1 + 0.75; of the cube, 0.75 of the volume and 4 of the surface (the
+        // faces x = 1.6, 2.6 and z = 4.5, 5.5 at 0.75 each, y = 1.75 whole, y = 0.75 outside).
+        let mut s = settings(0.5, 0.25);
+        s.side_margin_um = 1.0;
+        let p = cubes(&[([2.1, 1.25, 5.0], 1.0, UPRIGHT)]);
+        let prof = analyse(&p, &s).unwrap();
+        let r = prof.rows.iter().find(|r| r.distance_um == 2.25).unwrap();
+        assert!((r.window_area_um2 - 128.0).abs() < 1e-12);
+        assert!((r.area_um2 - 0.75).abs() < 1e-12 && (r.perimeter_um - 2.5).abs() < 1e-12);
+        assert!((r.slab_volume_um3 - 64.0).abs() < 1e-12);
+        let solid: f64 = prof.rows.iter().map(|r| r.slab_solid_um3).sum();
+        let surface: f64 = prof.rows.iter().map(|r| r.slab_surface_um2).sum();
+        assert!(
+            (solid - 0.75).abs() < 1e-12 && (surface - 4.0).abs() < 1e-12,
+            "{solid} {surface}"
+        );
+        // Turned 45° about x and centred on the window's edge y = 1: the diamond section is halved
+        // (area 1/2, the two unit edges inside), and so are the volume and the surface.
+        let q = [(PI / 8.0).cos(), (PI / 8.0).sin(), 0.0, 0.0];
+        let p = cubes(&[([2.1, 1.0, 5.0], 1.0, q)]);
+        let prof = analyse(&p, &s).unwrap();
+        let r = prof.rows.iter().find(|r| r.distance_um == 2.25).unwrap();
+        assert!((r.area_um2 - 0.5).abs() < 1e-12, "{}", r.area_um2);
+        assert!((r.perimeter_um - 2.0).abs() < 1e-12, "{}", r.perimeter_um);
+        let solid: f64 = prof.rows.iter().map(|r| r.slab_solid_um3).sum();
+        let surface: f64 = prof.rows.iter().map(|r| r.slab_surface_um2).sum();
+        assert!(
+            (solid - 0.5).abs() < 1e-12 && (surface - 3.0).abs() < 1e-12,
+            "{solid} {surface}"
+        );
+    }
+
+    #[test]
+    fn grain_fractions_and_sampling_are_exact() {
+        // Cubes of edge 1 (equivalent diameter 1.24 µm) and 2 (2.48 µm) in fractions [1, 2) and [2, 4].
+        let mut s = settings(0.5, 0.25);
+        s.fractions_um = vec![1.0, 2.0, 4.0];
+        s.points_per_side = 10;
+        s.lines_per_direction = 10;
+        let p = cubes(&[
+            ([2.1, 2.0, 2.0], 1.0, UPRIGHT),
+            ([2.1, 6.0, 6.0], 2.0, UPRIGHT),
+        ]);
+        let prof = analyse(&p, &s).unwrap();
+        let r = prof.rows.iter().find(|r| r.distance_um == 2.25).unwrap();
+        assert_eq!(
+            (
+                r.fractions[0].particle_sections,
+                r.fractions[1].particle_sections
+            ),
+            (1, 1)
+        );
+        assert!((r.fractions[0].area_um2 - 1.0).abs() < 1e-12);
+        assert!((r.fractions[1].area_um2 - 4.0).abs() < 1e-12);
+        assert!((r.fraction_slab_volume(1).unwrap() - 2.0 / 100.0).abs() < 1e-12);
+        assert!((r.area_um2 - 5.0).abs() < 1e-12 && (r.perimeter_um - 12.0).abs() < 1e-12);
+        // Points and lines 1 µm apart over a 10 × 10 window: the unit square holds one point and the square
+        // of edge 2 four; one line of each direction crosses the first (covering 1, 2 crossings), two the
+        // second (covering 2 each).
+        assert_eq!((r.points, r.point_hits), (200, 5));
+        assert_eq!(r.intercepts, 2 * (2 + 2 * 2));
+        assert!((r.line_length_um - 400.0).abs() < 1e-12);
+        assert!(
+            (r.line_covered_um - 2.0 * (1.0 + 2.0 * 2.0)).abs() < 1e-9,
+            "{}",
+            r.line_covered_um
+        );
+        // The row pools the planes 2.25 µm from both walls (the second, at x = 7.75, cuts nothing).
+        assert_eq!(r.planes, 2);
     }
 
     #[test]

@@ -1,12 +1,14 @@
 //! Pictures of sections: a plane through the packing, and a thin-section projection of a slab.
 //!
 //! A section image shows the whole box cross-section on the plane at folded distance d from the first
-//! wall normal to the section axis: the circles of radius √(r² − δ²) where the plane cuts the spheres,
-//! dark on light (or coloured by size fraction), drawn with exact horizontal coverage on four sub-rows a
-//! pixel (anti-aliased), and the measuring window (inside the side margins) outlined. A thin-section image
-//! projects the slab [d, d + t] along the axis, as transmitted light sees a thin section of thickness t:
-//! each pixel's darkness is the solid path length through the slab at its centre divided by t (clamped
-//! to 1). Both are framed by axes in µm (the two in-plane box axes) with a title (what the image shows,
+//! wall normal to the section axis: the circles of radius √(r² − δ²) where the plane cuts the spheres (for
+//! convex grains, the polygons where it cuts them, [`plane_section`]), dark on light (or coloured by size
+//! fraction, grains by their equivalent-volume diameter), drawn with exact horizontal coverage on four
+//! sub-rows a pixel (anti-aliased), and the measuring window (inside the side margins) outlined. A
+//! thin-section image projects the slab [d, d + t] along the axis, as transmitted light sees a thin section
+//! of thickness t: each pixel's darkness is the solid path length through the slab at its centre divided by
+//! t (clamped to 1); through a convex grain the path runs between the planes of its faces
+//! ([`axis_chord`]). Both are framed by axes in µm (the two in-plane box axes) with a title (what the image shows,
 //! then whose run: the scene, cement, w/c, seed) and, for colours, a legend of the size fractions. Pixels: `px` across the longer side of the cross-section (µm are square).
 
 use std::path::Path;
@@ -14,7 +16,9 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use crate::base::error::{Error, Result};
-use crate::geometry::packing::Packing;
+use crate::geometry::packing::{Grains, Packing};
+use crate::geometry::polygon;
+use crate::geometry::polyhedron::{axis_chord, face_planes, plane_section};
 use crate::models::stereology::Frame;
 use crate::render::plot::{palette, register_font, write_png_rgb};
 
@@ -87,8 +91,11 @@ pub fn section_raster(
     let (u0, u1, v0, v1) = extent(packing, f);
     let mut img = Raster::new((u1 - u0, v1 - v0), px);
     let pos = f.walls.lo + distance_um;
-    const SUB: usize = 4;
-    let (w, hgt, s) = (img.width as usize, img.height as usize, img.scale);
+    if let Some(grains) = &packing.grains {
+        grain_section_raster(&mut img, packing, grains, f, pos, colour_of);
+        return img;
+    }
+    let (hgt, s) = (img.height as usize, img.scale);
     for sp in &packing.spheres {
         let rho2 = sp.radius * sp.radius - (pos - sp.center[f.axis]).powi(2);
         if rho2 <= 0.0 {
@@ -108,22 +115,86 @@ pub fn section_raster(
                     continue;
                 }
                 let hc = hc2.sqrt();
-                let (x0, x1) = (((cu - hc) * s).max(0.0), ((cu + hc) * s).min(w as f64));
-                if x1 <= x0 {
-                    continue;
-                }
-                for x in (x0.floor() as usize)..(x1.ceil() as usize).min(w) {
-                    let overlap = x1.min(x as f64 + 1.0) - x0.max(x as f64);
-                    if overlap > 0.0 {
-                        let k = y * w + x;
-                        img.coverage[k] += (overlap / SUB as f64) as f32;
-                        img.colour[k] = colour;
-                    }
-                }
+                fill_span(&mut img, y, (cu - hc) * s, (cu + hc) * s, colour);
             }
         }
     }
     img
+}
+
+/// Sub-rows a pixel of a section image.
+const SUB: usize = 4;
+
+/// Adds one sub-row's coverage of the span [x0, x1] (pixels, clipped to the image) in image row y.
+fn fill_span(img: &mut Raster, y: usize, x0: f64, x1: f64, colour: [u8; 3]) {
+    let w = img.width as usize;
+    let (x0, x1) = (x0.max(0.0), x1.min(w as f64));
+    if x1 <= x0 {
+        return;
+    }
+    for x in (x0.floor() as usize)..(x1.ceil() as usize).min(w) {
+        let overlap = x1.min(x as f64 + 1.0) - x0.max(x as f64);
+        if overlap > 0.0 {
+            let k = y * w + x;
+            img.coverage[k] += (overlap / SUB as f64) as f32;
+            img.colour[k] = colour;
+        }
+    }
+}
+
+/// The world vertices of each grain of `grains` (in the order of the packing's spheres) with its faces.
+fn grain_bodies<'a>(
+    packing: &Packing,
+    grains: &'a Grains,
+) -> impl Iterator<Item = (f64, Vec<[f64; 3]>, &'a [Vec<u32>])> {
+    packing.spheres.iter().zip(&grains.poses).map(|(sp, pose)| {
+        let shape = &grains.shapes[pose.shape as usize];
+        (
+            2.0 * sp.radius,
+            shape.world_vertices(sp.center, sp.radius, pose.q),
+            shape.faces.as_slice(),
+        )
+    })
+}
+
+/// Rasterises the polygons in which the plane at `pos` along the axis cuts the grains, as
+/// [`section_raster`] does the circles: exact horizontal coverage of each polygon's chords on four
+/// sub-rows a pixel.
+fn grain_section_raster(
+    img: &mut Raster,
+    packing: &Packing,
+    grains: &Grains,
+    f: &Frame,
+    pos: f64,
+    colour_of: impl Fn(f64) -> Option<[u8; 3]>,
+) {
+    let (u0, _, _, v1) = extent(packing, f);
+    let (hgt, s) = (img.height as usize, img.scale);
+    let mut normal = [0.0; 3];
+    normal[f.axis] = 1.0;
+    for (d, world, faces) in grain_bodies(packing, grains) {
+        let Some(sec) = plane_section(&world, faces, normal, pos) else {
+            continue;
+        };
+        // Image coordinates (µm): across from the box's low side, down from its high side.
+        let poly: Vec<[f64; 2]> = sec
+            .vertices
+            .iter()
+            .map(|p| [p[f.p] - u0, v1 - p[f.q]])
+            .collect();
+        let (lo, hi) = polygon::bounds(&poly);
+        let colour = colour_of(d).unwrap_or(DARK);
+        let y0 = (lo[1] * s).floor().max(0.0) as usize;
+        let y1 = ((hi[1] * s).ceil().max(0.0) as usize).min(hgt);
+        for y in y0..y1 {
+            for sub in 0..SUB {
+                let t = (y as f64 + (sub as f64 + 0.5) / SUB as f64) / s;
+                if let Some((a, b)) = polygon::chord(&poly, 0, t) {
+                    fill_span(img, y, a * s, b * s, colour);
+                }
+            }
+        }
+    }
 }
 
 /// Rasterises the thin-section projection of the slab [from, from + thickness] (distances from the first
@@ -143,6 +214,39 @@ pub fn thin_section_raster(
     );
     let t = (zb - za).max(f64::MIN_POSITIVE);
     let (w, hgt, s) = (img.width as usize, img.height as usize, img.scale);
+    if let Some(grains) = &packing.grains {
+        for (_, world, faces) in grain_bodies(packing, grains) {
+            let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+            for p in &world {
+                for k in 0..3 {
+                    lo[k] = lo[k].min(p[k]);
+                    hi[k] = hi[k].max(p[k]);
+                }
+            }
+            if hi[f.axis] <= za || lo[f.axis] >= zb {
+                continue;
+            }
+            let planes = face_planes(&world, faces);
+            let y0 = ((v1 - hi[f.q]) * s).floor().max(0.0) as usize;
+            let y1 = (((v1 - lo[f.q]) * s).ceil().max(0.0) as usize).min(hgt);
+            let x0 = ((lo[f.p] - u0) * s).floor().max(0.0) as usize;
+            let x1 = (((hi[f.p] - u0) * s).ceil().max(0.0) as usize).min(w);
+            for py in y0..y1 {
+                for pxl in x0..x1 {
+                    let mut origin = [0.0; 3];
+                    origin[f.p] = u0 + (pxl as f64 + 0.5) / s;
+                    origin[f.q] = v1 - (py as f64 + 0.5) / s;
+                    if let Some((a, b)) = axis_chord(&planes, origin, f.axis) {
+                        let len = b.min(zb) - a.max(za);
+                        if len > 0.0 {
+                            img.coverage[py * w + pxl] += (len / t) as f32;
+                        }
+                    }
+                }
+            }
+        }
+        return img;
+    }
     for sp in &packing.spheres {
         let (x, r) = (sp.center[f.axis], sp.radius);
         if x + r <= za || x - r >= zb {
@@ -434,6 +538,62 @@ mod tests {
             at(13.9, 5.0)
         );
         assert_eq!(at(1.0, 1.0), 0.0);
+    }
+
+    /// One cube of edge `edge` at `center`, turned by `q`, in the 20 × 20 × 10 box.
+    fn cube(center: [f64; 3], edge: f64, q: [f64; 4]) -> Packing {
+        use crate::geometry::packing::Pose;
+        use crate::geometry::polyhedron::Polyhedron;
+        let a = (std::f64::consts::PI / 6.0).cbrt();
+        let corners: Vec<[f64; 3]> = (0..8)
+            .map(|i| [0, 1, 2].map(|k| if i >> k & 1 == 1 { 0.5 * a } else { -0.5 * a }))
+            .collect();
+        let mut p = one(center, edge / (2.0 * a));
+        p.grains = Some(Grains {
+            shapes: vec![Polyhedron::hull(&corners).unwrap()],
+            poses: vec![Pose { shape: 0, q }],
+        });
+        p
+    }
+
+    #[test]
+    fn a_section_image_covers_the_grain_polygons_area_in_pixels() {
+        // A cube of edge 4 turned 30° about x: the plane x = 5 cuts a 4 × 4 square (16 µm²), tilted.
+        let h = std::f64::consts::PI / 12.0;
+        let (c, s) = (h.cos(), h.sin());
+        let p = cube([6.0, 8.0, 5.0], 4.0, [c, s, 0.0, 0.0]);
+        let f = Frame::new(&p, 0, 0.0);
+        let img = section_raster(&p, &f, 5.0, 400, |_| None);
+        let covered: f64 = img.coverage.iter().map(|c| f64::from(*c)).sum();
+        let expected = 16.0 * img.scale * img.scale;
+        assert!(
+            (covered / expected - 1.0).abs() < 1e-3,
+            "{covered} vs {expected}"
+        );
+        assert!(img.coverage.iter().all(|c| *c <= 1.0 + 1e-6));
+        // A plane that misses the grain draws nothing.
+        let empty = section_raster(&p, &f, 9.0, 400, |_| None);
+        assert!(empty.coverage.iter().all(|c| *c == 0.0));
+    }
+
+    #[test]
+    fn a_thin_section_darkens_by_the_path_through_a_grain() {
+        // The upright cube x ∈ [5, 9], y ∈ [8, 12], z ∈ [3, 7]: the slab x ∈ [7, 9] runs 2 of 2 through
+        // it over its square (black), and the slab [8, 10] 1 of 2.
+        let p = cube([7.0, 10.0, 5.0], 4.0, [1.0, 0.0, 0.0, 0.0]);
+        let f = Frame::new(&p, 0, 0.0);
+        for (from, dark) in [(7.0, 1.0), (8.0, 0.5)] {
+            let img = thin_section_raster(&p, &f, from, 2.0, 200);
+            let total: f64 = img.coverage.iter().map(|c| f64::from(*c)).sum();
+            let expected = dark * 16.0 * img.scale * img.scale;
+            assert!(
+                (total / expected - 1.0).abs() < 1e-3,
+                "{from}: {total} vs {expected}"
+            );
+            let x = (10.0 * img.scale) as usize;
+            let row = ((10.0 - 5.0) * img.scale) as usize;
+            assert!((f64::from(img.coverage[row * img.width as usize + x]) - dark).abs() < 1e-6);
+        }
     }
 
     #[test]

@@ -1087,11 +1087,7 @@ fn validate(l: &LoadedScene) -> Result<()> {
 /// The stages that measure spheres only, with why a packing of convex grains cannot go through them yet:
 /// their measures of angular grains are not built (the equivalent-volume spheres would give numbers for
 /// the wrong bodies).
-const GRAIN_STAGES_NOT_BUILT: [(&str, &str); 3] = [
-    (
-        "sections",
-        "the serial sections cut spheres; the exact polygon sections of convex grains are not wired into the sections stage",
-    ),
+const GRAIN_STAGES_NOT_BUILT: [(&str, &str); 2] = [
     (
         "configuration",
         "nearest neighbours, g(r) and contacts are measured between spheres; the surface gaps between convex grains are not built",

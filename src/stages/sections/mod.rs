@@ -219,6 +219,18 @@ impl SectionsTable {
             0.0,
             false,
         )?;
+        if let (Some(_), Some(shape)) = (l.grain_radius(), l.grain_shape()) {
+            return Err(l.value_error(
+                "interface.shape",
+                format!(
+                    "[sections] around a grain ([interface] shape = \"sphere\") cannot run with [shape] kind = \"{}\": \
+                     its radial shells need the volume of each particle inside spherical shells, exact for spheres \
+                     but not built for polyhedra; give [interface] shape = \"walls\" (exact polygon sections \
+                     between the walls), or remove [shape] (or give kind = \"sphere\")",
+                    shape.kind.name()
+                ),
+            ));
+        }
         match (l.grain_radius(), self.random_planes) {
             (Some(_), Some(0)) => Err(l.value_error(
                 "sections.random_planes",
@@ -391,12 +403,16 @@ const fn radial_plot(quantity: &'static str, y_label: &'static str) -> PlotSpec 
 const DISTANCE: &str = "distance to the interface (µm)";
 
 /// The profiles `sweep collect` draws (each only where its table is there).
-const PLOTS: [PlotSpec; 8] = [
+const PLOTS: [PlotSpec; 9] = [
     profile_plot("area_fraction", "volume fraction of cement V_V"),
     profile_plot("area_fraction_norm", "V_V / bulk V_V"),
     profile_plot("mean_free_path_um", "mean free path λ (µm)"),
     profile_plot("bond_capacity", "bond capacity λ⁻³ (µm⁻³)"),
     profile_plot("bond_capacity_norm", "λ⁻³ / bulk λ⁻³"),
+    profile_plot(
+        "surface_density_ratio",
+        "(4/π) L_A / exact slab S_V (1: unbiased)",
+    ),
     radial_plot("volume_fraction", "volume fraction of cement V_V"),
     radial_plot("volume_fraction_norm", "V_V / bulk V_V"),
     radial_plot("bond_capacity_norm", "λ⁻³ / bulk λ⁻³"),

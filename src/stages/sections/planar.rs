@@ -44,7 +44,13 @@ pub fn run(ctx: &mut RunContext, table: &SectionsTable) -> Result<Value> {
         "bulk_homogeneity.csv".into(),
     ];
     let run = ctx.scene.caption();
-    files.extend(write_plots(out, &profile, table, &run)?);
+    files.extend(write_plots(
+        out,
+        &profile,
+        table,
+        &run,
+        packing.grains.is_some(),
+    )?);
     let edges = table
         .colour_by_fraction
         .then_some(settings.fractions_um.as_slice());
@@ -394,7 +400,14 @@ fn itz_log_lines(
 }
 
 /// Writes the profile plots (PNG and SVG); returns their file names.
-fn write_plots(out: &Path, p: &Profile, t: &SectionsTable, run: &str) -> Result<Vec<String>> {
+/// `grains`: the particles are convex grains (the slab's surface is then their exact polyhedral surface).
+fn write_plots(
+    out: &Path,
+    p: &Profile,
+    t: &SectionsTable,
+    run: &str,
+    grains: bool,
+) -> Result<Vec<String>> {
     let rows = &p.rows;
     let smooth = p.smoothed(t.itz_smoothing_um);
     let bulk_from = p.settings.bulk_from_um;
@@ -486,7 +499,11 @@ fn write_plots(out: &Path, p: &Profile, t: &SectionsTable, run: &str) -> Result<
                 series: vec![
                     series("(4/π) L_A on sections", rows, SectionRow::surface_density),
                     series(
-                        "true S_V of the slab (2πrh)",
+                        if grains {
+                            "true S_V of the slab (the grains' faces inside it)"
+                        } else {
+                            "true S_V of the slab (2πrh)"
+                        },
                         rows,
                         SectionRow::slab_surface_density,
                     ),
