@@ -1,8 +1,9 @@
 //! The `[shape]` table on the command line: bad shape keys and a shaped scene with `[hydration]` are
 //! refused with exit code 2, naming the key or both tables; spheres (no table, or kind = "sphere") pack to
 //! the same bytes as before; convex grains pack by compaction and RSA into a packing.csv with the shape
-//! columns and a shapes.json that `method = "file"` reads back to the same bytes, and the methods and stages
-//! that cannot take them refuse them by name.
+//! columns and a shapes.json that `method = "file"` reads back to the same bytes, the sections stage cuts
+//! them exactly (the same bytes on any thread count), and the methods and stages that cannot take them
+//! refuse them by name.
 
 mod common;
 use common::{scene, spacepack, stderr};
@@ -281,8 +282,8 @@ fn grains_are_sectioned_exactly_whatever_the_thread_count() {
     let out = dir.path().join("1");
     let profile = String::from_utf8(one[0].clone()).unwrap();
     // The slabs tile the box (folded: each row's slab on both sides, 2·W·(to − from) in all): their solid
-    // volumes sum to the grains' volume, (4/3)πr³ each, less what of a grain reaches past a wall (at most
-    // 1 % of r, the packers' tolerance).
+    // volumes sum to the grains' volume, (4/3)πr³ each, less the slivers of vertices that the packer lets
+    // reach past a wall (4e-8 of the volume here).
     let text = std::fs::read_to_string(out.join("packing.json")).unwrap();
     let meta: serde_json::Value = serde_json::from_str(&text).unwrap();
     let b = |k: &str, i: usize| meta[k][i].as_f64().unwrap();
@@ -301,7 +302,7 @@ fn grains_are_sectioned_exactly_whatever_the_thread_count() {
         .map(|r| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3))
         .sum();
     assert!(
-        solid <= grains * (1.0 + 1e-9) && solid > grains * (1.0 - 1e-3),
+        solid <= grains * (1.0 + 1e-9) && solid > grains * (1.0 - 1e-6),
         "slabs {solid} µm³, grains {grains} µm³"
     );
     // Sections cut polygons: the area fraction is a fraction, near the slab's V_V in the bulk, and the
