@@ -5,6 +5,9 @@
 //! One [`ProfileSpace`] says where every profile against the interface is measured (shared with the
 //! hydration stage's phase profiles): between the walls the stage runs [`planar`]; around a grain
 //! (`[interface] shape = "sphere"`) it measures radial shells and random sections instead ([`radial`]).
+//! Packings of convex grains are sectioned between the walls, exactly, by the same stereology; around a
+//! grain they are refused when the scene is checked (naming `interface.shape`: the radial shells need each
+//! particle's volume inside spherical shells, which exists for spheres only).
 //!
 //! Outputs (µm): `profile.csv` (one row per section distance), `profile_fractions.csv` (one row per
 //! distance and size fraction), `itz_thickness.csv`, `itz_peaks.csv` (each normalised profile's peak short of the bulk: [`Profile::peaks`]), `bulk_homogeneity.csv` (below), the plots `profile_*.png`/`.svg`, and for each
