@@ -1,11 +1,12 @@
 //! The `[shape]` table on the command line: bad shape keys and a shaped scene with `[hydration]` are
 //! refused with exit code 2, naming the key or both tables; spheres (no table, or kind = "sphere") pack to
 //! the same bytes as before; convex grains pack by compaction and RSA into a packing.csv with the shape
-//! columns and a shapes.json that `method = "file"` reads back to the same bytes, and the methods and stages
-//! that cannot take them refuse them by name.
+//! columns and a shapes.json that `method = "file"` reads back to the same bytes; the configuration stage
+//! measures their surface gaps and orientations and the export stage voxelises them; the methods and
+//! stages that cannot take them refuse them by name.
 
 mod common;
-use common::{scene, spacepack, stderr};
+use common::{outputs_with_threads, scene, spacepack, stderr};
 
 #[test]
 fn a_shaped_scene_with_hydration_is_refused_naming_both_tables() {
@@ -187,10 +188,6 @@ fn methods_and_stages_that_cannot_take_grains_refuse_them_by_name() {
             &["--set", "sections.spacing_um=1.0"][..],
             ["[sections]", "[shape]"],
         ),
-        (
-            &["--set", "configuration.r_bins=50"][..],
-            ["[configuration]", "[shape]"],
-        ),
     ] {
         let mut args = vec!["-q", "run", s.as_str()];
         args.extend_from_slice(set);
@@ -233,4 +230,98 @@ fn a_grain_target_the_sphere_jamming_estimate_refuses_is_tried() {
     let o = spacepack(&["-q", "pack", &grains.display().to_string(), "--out", &out]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("jammed at φ"), "{}", stderr(&o));
+}
+
+#[test]
+fn grains_measure_their_configuration_and_orientation_and_export_exact_voxels() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = scene("shape-cement-tiny.toml");
+    let args = [
+        "run",
+        s.as_str(),
+        "--set",
+        "configuration.profile_bin_um=5.0",
+        "--set",
+        "export.vcctl_voxel_um=0.5",
+    ];
+    let files = [
+        "orientation_profile.csv",
+        "nearest_neighbour.csv",
+        "pair_correlation.csv",
+        "contacts.csv",
+        "packing.img",
+    ];
+    // The same bytes whatever the thread count.
+    let one = outputs_with_threads(dir.path(), "1", &args, &files);
+    let two = outputs_with_threads(dir.path(), "2", &args, &files);
+    for ((a, b), f) in one.iter().zip(&two).zip(files) {
+        assert!(a == b, "{f} differs between --threads 1 and 2");
+    }
+    let out = dir.path().join("1");
+    let text = String::from_utf8(one[0].clone()).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("distance_um,p2,count"));
+    let mut grains = 0;
+    for line in lines {
+        let cells: Vec<&str> = line.split(',').collect();
+        let count: usize = cells[2].parse().unwrap();
+        grains += count;
+        if count > 0 {
+            let p2: f64 = cells[1].parse().unwrap();
+            assert!((-0.5..=1.0).contains(&p2), "{line}");
+        }
+    }
+    assert_eq!(grains, 60);
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("manifest.json")).unwrap()).unwrap();
+    let c = &manifest["results"]["configuration"];
+    assert_eq!(c["orientation_p2"]["all"]["count"], 60, "{c}");
+    for part in ["first_layer", "bulk"] {
+        assert!(c["orientation_p2"][part]["p2"].is_f64(), "{part}: {c}");
+    }
+    // The packing's overlaps are at most max_overlap_rel of r = 5 µm: no surface gap below that.
+    let packing: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("packing.json")).unwrap()).unwrap();
+    let overlap = packing["max_overlap_rel"].as_f64().unwrap();
+    let q10 = c["nearest_neighbour_gap_um"]["q10"].as_f64().unwrap();
+    assert!(q10 >= -5.0 * overlap - 1e-6, "q10 {q10}, overlap {overlap}");
+    assert!(c["contacts"].as_u64().unwrap() > 0, "{c}");
+    // The voxels of the grains: their solid fraction close to the exact φ at 0.5 µm.
+    let v = &manifest["results"]["export"]["vcctl"];
+    let (f, phi) = (
+        v["voxel_solid_fraction"].as_f64().unwrap(),
+        v["volume_fraction"].as_f64().unwrap(),
+    );
+    assert!((f - phi).abs() < 0.01 * phi, "{f} against {phi}");
+    // `spacepack export` on the finished run reads the grains back and writes the same image.
+    let again = dir.path().join("again");
+    let o = spacepack(&[
+        "-q",
+        "export",
+        &out.display().to_string(),
+        "--format",
+        "vcctl",
+        "--vcctl-voxel-um",
+        "0.5",
+        "--out",
+        &again.display().to_string(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(std::fs::read(again.join("packing.img")).unwrap() == one[4]);
+    // Spheres write no orientation profile.
+    let spheres = dir.path().join("spheres");
+    let o = spacepack(&[
+        "-q",
+        "run",
+        &s,
+        "--set",
+        "shape.kind=\"sphere\"",
+        "--set",
+        "configuration.profile_bin_um=5.0",
+        "--out",
+        &spheres.display().to_string(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(spheres.join("configuration_profile.csv").is_file());
+    assert!(!spheres.join("orientation_profile.csv").exists());
 }

@@ -26,7 +26,9 @@
 //! outside the box, V(A ∩ B) = ⅓ ∮ x·n dA over the boundary of A ∩ B (the divergence theorem), which is
 //! made of A's faces clipped by B's face planes and B's clipped by A's (Sutherland–Hodgman; a face of B
 //! in the plane of a face of A, same side out, is counted once); the
-//! volume outside is V(A) − V(A ∩ box). Triple overlaps are neglected, as for spheres.
+//! volume outside is V(A) − V(A ∩ box). Triple overlaps are neglected, as for spheres. [`GrainBodies`]
+//! lends these pair distances, bounding spheres and each grain's centroid depth (the distance from its
+//! centroid to its nearest face plane) to the configuration stage.
 
 use glamx::DVec3;
 use parry3d::math::Pose;
@@ -322,6 +324,48 @@ fn grain_distance(a: (&Sphere, &Body), b: (&Sphere, &Body), prediction: f64) -> 
         prediction as f32,
     )
     .map(|c| c.dist as f64)
+}
+
+/// The grains of a packing set up for exact pair distances (the configuration stage's gaps): each grain
+/// about its centroid, its bounding sphere, and parry's distance of any two.
+pub struct GrainBodies<'a> {
+    spheres: &'a [Sphere],
+    bodies: Vec<Body<'a>>,
+    /// The bounding sphere of every grain: its centroid, radius 2r·max|v| (µm).
+    pub bounds: Vec<Sphere>,
+}
+
+impl<'a> GrainBodies<'a> {
+    /// The grains of `packing`; None for spheres.
+    pub fn of(packing: &'a Packing) -> Option<GrainBodies<'a>> {
+        let grains = packing.grains.as_ref()?;
+        Some(GrainBodies {
+            spheres: &packing.spheres,
+            bodies: bodies(packing, grains),
+            bounds: bounding_spheres(packing, grains),
+        })
+    }
+
+    /// The signed surface distance of grains `i` and `j` (µm; negative: minus the penetration depth) when
+    /// it is at most `prediction` µm, None when they are farther apart.
+    pub fn distance(&self, i: usize, j: usize, prediction: f64) -> Option<f64> {
+        grain_distance(
+            (&self.spheres[i], &self.bodies[i]),
+            (&self.spheres[j], &self.bodies[j]),
+            prediction,
+        )
+    }
+
+    /// The distance from grain `i`'s centroid to its nearest face plane (µm): the support function's
+    /// minimum over directions, so the least distance from a plane at which its centroid can lie, whatever
+    /// the orientation (for a sphere its radius).
+    pub fn centroid_depth(&self, i: usize) -> f64 {
+        self.bodies[i]
+            .planes
+            .iter()
+            .map(|&(_, d)| d)
+            .fold(f64::INFINITY, f64::min)
+    }
 }
 
 /// [`diagnose`] over the candidate pairs that `pairs` passes to its visitor (i, j, centre distance),

@@ -6,7 +6,9 @@
 //! distance of a point is min(x − lo, hi − x) ∈ [0, L/2]; the section surfaces at distance d are the
 //! planes x = lo + d and x = hi − d (one plane at d = L/2); the bulk region is by default the central half
 //! of the box, d ≥ L/4. Stereology ([`crate::models::stereology`]), the configuration profile and the
-//! compaction's wall profile ([`wall_profile`]) measure their distances through it.
+//! compaction's wall profile ([`wall_profile`]) measure their distances through it. Its normal at a
+//! point (the wall axis; around a grain the radial direction) is what the grains' orientation profile
+//! measures their axes against ([`crate::stages::configuration`]).
 //!
 //! Exact sphere–slab volumes: the volume of a sphere of centre coordinate c and radius r between the planes
 //! x = a and x = b is π ∫ (r² − (x − c)²) dx over [a, b] ∩ [c − r, c + r] (a spherical segment).
@@ -53,6 +55,9 @@ pub trait Interface {
     fn distance(&self, p: [f64; 3]) -> f64;
     /// The largest folded distance in the specimen (µm).
     fn max_distance(&self) -> f64;
+    /// The unit normal of the interface at its point nearest `p` (either sense: the orientation measures
+    /// are even in it).
+    fn normal(&self, p: [f64; 3]) -> [f64; 3];
     /// Where the bulk region begins by default (µm from the interface): half the largest distance.
     fn default_bulk_from(&self) -> f64 {
         0.5 * self.max_distance()
@@ -152,6 +157,13 @@ impl Interface for Walls {
     fn max_distance(&self) -> f64 {
         self.half
     }
+
+    /// The wall axis.
+    fn normal(&self, _: [f64; 3]) -> [f64; 3] {
+        let mut n = [0.0; 3];
+        n[self.axis] = 1.0;
+        n
+    }
 }
 
 /// A spherical aggregate grain: centre c and radius R (µm).
@@ -219,6 +231,17 @@ impl Interface for Grain {
     fn max_distance(&self) -> f64 {
         self.reach
     }
+
+    /// The radial direction (p − c)/|p − c| (the x axis at the centre itself, where every direction is
+    /// one).
+    fn normal(&self, p: [f64; 3]) -> [f64; 3] {
+        let d = self.centre_distance(p);
+        if d > 0.0 {
+            [0, 1, 2].map(|k| (p[k] - self.centre[k]) / d)
+        } else {
+            [1.0, 0.0, 0.0]
+        }
+    }
 }
 
 /// The interface of a specimen: the pair of walls or the grain, behind one [`Interface`].
@@ -250,6 +273,13 @@ impl Interface for Specimen {
         match self {
             Specimen::Walls(w) => w.max_distance(),
             Specimen::Grain(g) => g.max_distance(),
+        }
+    }
+
+    fn normal(&self, p: [f64; 3]) -> [f64; 3] {
+        match self {
+            Specimen::Walls(w) => w.normal(p),
+            Specimen::Grain(g) => g.normal(p),
         }
     }
 }

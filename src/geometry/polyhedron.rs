@@ -232,6 +232,19 @@ impl Polyhedron {
         (n.normalize_or_zero(), mean / face.len() as f64)
     }
 
+    /// The plane n·x = d of every face, in the faces' order: n the unit outward normal, d its offset (the
+    /// polyhedron is the points with n·x ≤ d for every face, a convex body being the intersection of its
+    /// faces' half-spaces).
+    pub fn face_planes(&self) -> Vec<([f64; 3], f64)> {
+        self.faces
+            .iter()
+            .map(|f| {
+                let (n, mean) = self.face_plane(f);
+                (n.to_array(), n.dot(mean))
+            })
+            .collect()
+    }
+
     /// Volume, centroid and second moment about the centroid (density 1; see the module doc).
     pub fn mass_properties(&self) -> MassProperties {
         let c0 =
@@ -747,6 +760,27 @@ mod tests {
 
     fn corner_tetrahedron() -> Polyhedron {
         Polyhedron::hull(&[[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]).unwrap()
+    }
+
+    #[test]
+    fn the_face_planes_of_the_unit_cube_and_the_corner_tetrahedron() {
+        // The cube [0, 1]³: the six planes ±x_k = 1 or 0, four vertices on each, none beyond.
+        let c = unit_cube();
+        let planes = c.face_planes();
+        assert_eq!(planes.len(), 6);
+        for (n, d) in &planes {
+            let k = (0..3).find(|&k| n[k].abs() > 0.5).unwrap();
+            assert!((n[k].abs() - 1.0).abs() < 1e-12);
+            assert!((d - if n[k] > 0.0 { 1.0 } else { 0.0 }).abs() < 1e-12);
+            let on = c.vertices.iter().map(|&p| v(p).dot(v(*n)) - d);
+            assert!(on.clone().all(|x| x < 1e-12));
+            assert_eq!(on.filter(|x| x.abs() < 1e-12).count(), 4);
+        }
+        // The corner tetrahedron's slanted face: x + y + z = 1, n = (1, 1, 1)/√3, d = 1/√3.
+        let t = corner_tetrahedron().face_planes();
+        let slanted = t.iter().find(|(n, _)| n.iter().all(|&x| x > 0.0)).unwrap();
+        assert!((slanted.1 - 1.0 / 3f64.sqrt()).abs() < 1e-12);
+        assert!(slanted.0.iter().all(|&x| (x - 1.0 / 3f64.sqrt()).abs() < 1e-12));
     }
 
     #[test]

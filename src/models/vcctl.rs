@@ -29,16 +29,27 @@
 //! In `.pimg` a voxel holds the 1-based row of its sphere in `packing.csv`, 0 outside the spheres. Around
 //! an aggregate grain (`[interface] shape = "sphere"`) the voxels whose centres lie inside the grain are
 //! inert aggregate (13) too, and 0 in `.pimg`.
+//!
+//! **Convex grains** (a packing with [`crate::geometry::packing::Grains`]): a voxel belongs to a grain
+//! when its centre p satisfies n·p ≤ d for every face plane of the grain in the world (a convex
+//! polyhedron is the intersection of its faces' half-spaces), the body-frame planes
+//! ([`crate::geometry::polyhedron::Polyhedron::face_planes`]) turned by R(q), scaled by 2r and moved to
+//! the centroid: n_w = R(q) n, d_w = 2r d + n_w·c. Over the grain's bounding box, each column of voxel
+//! centres (x, y) meets the grain in the z interval that the planes bound (n_z > 0 from above, n_z < 0
+//! from below), so the cost is that of its columns times its faces; the first grain of `packing.csv`
+//! keeps a voxel two grains share, as for spheres.
 
 use std::io::Write;
 use std::path::Path;
 
+use glamx::DVec3;
 use serde::Serialize;
 
 use crate::base::error::Result;
 use crate::base::io::write_atomic;
 use crate::geometry::interface::Grain;
 use crate::geometry::packing::Packing;
+use crate::geometry::polyhedron::quat;
 use crate::models::microstructure::span;
 
 /// Porosity (water-filled pore), VCCTL's phase 0.
@@ -141,6 +152,17 @@ impl Image {
         (ix * self.size[1] + iy) * self.size[2] + iz
     }
 
+    /// Gives voxel (ix, iy, iz) to the particle of 0-based `row` and `phase` unless an earlier particle
+    /// holds it.
+    fn mark(&mut self, row: usize, phase: u8, ix: usize, iy: usize, iz: usize) {
+        let i = self.index(ix, iy, iz);
+        if self.particle[i] == 0 {
+            self.particle[i] = row as u32 + 1;
+            self.phase[i] = phase;
+            self.solid_voxels += 1;
+        }
+    }
+
     /// The array indices in the order of the files' voxel lines.
     fn file_order(&self) -> impl Iterator<Item = usize> + '_ {
         let [nx, ny, nz] = self.size;
@@ -221,28 +243,47 @@ pub fn voxelize(packing: &Packing, p: &Params) -> Result<Image, String> {
         grain_voxels: 0,
     };
     let lo = packing.box_min;
-    for (row, s) in packing.spheres.iter().enumerate() {
-        let (c, r) = (s.center, s.radius);
-        for ix in span(c[0] - r, c[0] + r, lo[0], v, n[0]) {
-            let x = lo[0] + (ix as f64 + 0.5) * v;
-            let h2 = r * r - (x - c[0]).powi(2);
-            if h2 <= 0.0 {
-                continue;
+    if let Some(grains) = &packing.grains {
+        let planes: Vec<Vec<([f64; 3], f64)>> =
+            grains.shapes.iter().map(|s| s.face_planes()).collect();
+        for (row, (s, pose)) in packing.spheres.iter().zip(&grains.poses).enumerate() {
+            let world = grain_planes(&planes[pose.shape as usize], s.center, s.radius, pose.q);
+            let corners = grains.shapes[pose.shape as usize].world_vertices(s.center, s.radius, pose.q);
+            let (bmin, bmax) = corners.iter().fold(
+                ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+                |(a, b), v| ([0, 1, 2].map(|k| a[k].min(v[k])), [0, 1, 2].map(|k| b[k].max(v[k]))),
+            );
+            for ix in span(bmin[0], bmax[0], lo[0], v, n[0]) {
+                let x = lo[0] + (ix as f64 + 0.5) * v;
+                for iy in span(bmin[1], bmax[1], lo[1], v, n[1]) {
+                    let y = lo[1] + (iy as f64 + 0.5) * v;
+                    if let Some((z0, z1)) = column(&world, x, y) {
+                        for iz in span(z0, z1, lo[2], v, n[2]) {
+                            image.mark(row, p.phase, ix, iy, iz);
+                        }
+                    }
+                }
             }
-            let rho = h2.sqrt();
-            for iy in span(c[1] - rho, c[1] + rho, lo[1], v, n[1]) {
-                let y = lo[1] + (iy as f64 + 0.5) * v;
-                let w2 = h2 - (y - c[1]).powi(2);
-                if w2 <= 0.0 {
+        }
+    } else {
+        for (row, s) in packing.spheres.iter().enumerate() {
+            let (c, r) = (s.center, s.radius);
+            for ix in span(c[0] - r, c[0] + r, lo[0], v, n[0]) {
+                let x = lo[0] + (ix as f64 + 0.5) * v;
+                let h2 = r * r - (x - c[0]).powi(2);
+                if h2 <= 0.0 {
                     continue;
                 }
-                let w = w2.sqrt();
-                for iz in span(c[2] - w, c[2] + w, lo[2], v, n[2]) {
-                    let i = image.index(ix, iy, iz);
-                    if image.particle[i] == 0 {
-                        image.particle[i] = row as u32 + 1;
-                        image.phase[i] = p.phase;
-                        image.solid_voxels += 1;
+                let rho = h2.sqrt();
+                for iy in span(c[1] - rho, c[1] + rho, lo[1], v, n[1]) {
+                    let y = lo[1] + (iy as f64 + 0.5) * v;
+                    let w2 = h2 - (y - c[1]).powi(2);
+                    if w2 <= 0.0 {
+                        continue;
+                    }
+                    let w = w2.sqrt();
+                    for iz in span(c[2] - w, c[2] + w, lo[2], v, n[2]) {
+                        image.mark(row, p.phase, ix, iy, iz);
                     }
                 }
             }
@@ -280,6 +321,37 @@ pub fn voxelize(packing: &Packing, p: &Params) -> Result<Image, String> {
         }
     }
     Ok(image)
+}
+
+/// The face planes n·x = d of a grain in the world: the body-frame planes `body` (unit diameter, about
+/// the centroid) rotated by `q`, scaled by 2r and moved to `center` (µm).
+fn grain_planes(body: &[([f64; 3], f64)], center: [f64; 3], r: f64, q: [f64; 4]) -> Vec<(DVec3, f64)> {
+    let rot = quat(q);
+    let c = DVec3::from_array(center);
+    body.iter()
+        .map(|&(n, d)| {
+            let n = rot * DVec3::from_array(n);
+            (n, 2.0 * r * d + n.dot(c))
+        })
+        .collect()
+}
+
+/// The z interval [z0, z1] of the line (x, y, ·) inside the convex body n·p ≤ d of every plane (None when
+/// it misses it): each plane bounds z from above (n_z > 0) or below (n_z < 0), or holds or fails for the
+/// whole line (n_z = 0).
+fn column(planes: &[(DVec3, f64)], x: f64, y: f64) -> Option<(f64, f64)> {
+    let (mut z0, mut z1) = (f64::NEG_INFINITY, f64::INFINITY);
+    for &(n, d) in planes {
+        let rest = d - n.x * x - n.y * y;
+        if n.z > 0.0 {
+            z1 = z1.min(rest / n.z);
+        } else if n.z < 0.0 {
+            z0 = z0.max(rest / n.z);
+        } else if rest < 0.0 {
+            return None;
+        }
+    }
+    (z0 <= z1).then_some((z0, z1))
 }
 
 fn write_image(path: &Path, image: &Image, value: impl Fn(usize) -> u32) -> Result<()> {
@@ -484,6 +556,92 @@ mod tests {
             e.contains("12000 × 12000 × 40000 voxels") && e.contains("coarser"),
             "{e}"
         );
+    }
+
+    /// Cubes of the normalised cube (volume π/6, edge e = (π/6)^(1/3)) in a 12 µm box, each with its
+    /// edge (µm), centre and orientation [w, x, y, z].
+    fn cubes(list: &[(f64, [f64; 3], [f64; 4])]) -> Packing {
+        use crate::geometry::packing::{Grains, Pose};
+        use crate::geometry::polyhedron::Polyhedron;
+        let mut points = Vec::new();
+        for i in 0..8 {
+            points.push([0, 1, 2].map(|k| if i >> k & 1 == 1 { 1.0 } else { -1.0 }));
+        }
+        let cube = Polyhedron::hull(&points).unwrap().normalised();
+        let e = (std::f64::consts::PI / 6.0).cbrt();
+        Packing {
+            box_min: [0.0; 3],
+            box_max: [12.0; 3],
+            spheres: list
+                .iter()
+                .enumerate()
+                .map(|(i, &(edge, center, _))| Sphere {
+                    id: i as u64,
+                    center,
+                    // A world vertex is c + 2r·R(q)·v with |v_k| = e/2: the edge is 2r·e.
+                    radius: edge / (2.0 * e),
+                })
+                .collect(),
+            grains: Some(Grains {
+                shapes: vec![cube],
+                poses: list.iter().map(|&(_, _, q)| Pose { shape: 0, q }).collect(),
+            }),
+        }
+    }
+
+    #[test]
+    fn a_cube_holds_exactly_the_voxels_whose_centres_lie_inside_it() {
+        // Edge 4.5 at (5, 5, 5): x ∈ [2.75, 7.25] holds the centres 3.5 … 6.5, four along each axis: 64.
+        let p = cubes(&[(4.5, [5.0; 3], [1.0, 0.0, 0.0, 0.0])]);
+        let image = voxelize(&p, &PARAMS).unwrap();
+        assert_eq!(image.solid_voxels, 64);
+        assert_eq!(image.particle[image.index(3, 3, 3)], 1);
+        assert_eq!(image.particle[image.index(6, 6, 6)], 1);
+        assert_eq!(image.particle[image.index(2, 3, 3)], 0);
+        assert_eq!(image.particle[image.index(7, 3, 3)], 0);
+        // Turned 45° about z, edge 2.2·√2 at a voxel centre (6.5, 6.5, 6.5): in each layer the square
+        // |x| + |y| ≤ 2.2 holds the 13 centres with |i| + |j| ≤ 2, and z ∈ ±1.556 the layers −1, 0, 1: 39.
+        let (c, s) = (
+            std::f64::consts::FRAC_PI_8.cos(),
+            std::f64::consts::FRAC_PI_8.sin(),
+        );
+        let p = cubes(&[(2.2 * 2f64.sqrt(), [6.5; 3], [c, 0.0, 0.0, s])]);
+        let image = voxelize(&p, &PARAMS).unwrap();
+        assert_eq!(image.solid_voxels, 39);
+        assert_eq!(image.particle[image.index(8, 6, 6)], 1);
+        assert_eq!(image.particle[image.index(7, 7, 6)], 1);
+        assert_eq!(image.particle[image.index(8, 7, 6)], 0);
+        assert_eq!(image.phase[image.index(8, 6, 6)], C3S);
+    }
+
+    #[test]
+    fn overlapping_cubes_leave_a_shared_voxel_to_the_first_and_the_phase_fraction_converges() {
+        // Two cubes of edge 3.5 overlapping by one voxel layer (centres 3 µm apart along x): 4³ + 4³ − 16
+        // voxels, the shared layer the first's.
+        let id = [1.0, 0.0, 0.0, 0.0];
+        let p = cubes(&[(3.5, [4.0, 6.0, 6.0], id), (3.5, [7.0, 6.0, 6.0], id)]);
+        let image = voxelize(&p, &PARAMS).unwrap();
+        assert_eq!(image.solid_voxels, 64 + 64 - 16);
+        assert_eq!(image.particle[image.index(5, 6, 6)], 1);
+        assert_eq!(image.particle[image.index(6, 6, 6)], 2);
+        // A tilted cube: the voxel fraction approaches its exact volume over the box's.
+        let q = crate::methods::grains::shoemake(0.3, 0.7, 0.2);
+        let p = cubes(&[(5.0, [6.0; 3], q)]);
+        let exact = 125.0 / 12f64.powi(3);
+        // Measured: −0.6 % at 0.5 µm, 0.006 % at 0.1 µm.
+        for (voxel, within) in [(0.5, 2e-2), (0.1, 1e-3)] {
+            let image = voxelize(
+                &p,
+                &Params {
+                    voxel_um: voxel,
+                    ..PARAMS
+                },
+            )
+            .unwrap();
+            let s = image.summary(&p, None);
+            assert!((s.volume_fraction - exact).abs() < 1e-12);
+            assert!(s.difference.abs() < within * exact, "{voxel}: {s:?}");
+        }
     }
 
     #[test]

@@ -1087,20 +1087,10 @@ fn validate(l: &LoadedScene) -> Result<()> {
 /// The stages that measure spheres only, with why a packing of convex grains cannot go through them yet:
 /// their measures of angular grains are not built (the equivalent-volume spheres would give numbers for
 /// the wrong bodies).
-const GRAIN_STAGES_NOT_BUILT: [(&str, &str); 3] = [
-    (
-        "sections",
-        "the serial sections cut spheres; the exact polygon sections of convex grains are not wired into the sections stage",
-    ),
-    (
-        "configuration",
-        "nearest neighbours, g(r) and contacts are measured between spheres; the surface gaps between convex grains are not built",
-    ),
-    (
-        "export",
-        "the VCCTL images are voxelised spheres (packing.dump and packing.vtu of the pack stage already carry the grains' orientations and hulls)",
-    ),
-];
+const GRAIN_STAGES_NOT_BUILT: [(&str, &str); 1] = [(
+    "sections",
+    "the serial sections cut spheres; the exact polygon sections of convex grains are not wired into the sections stage",
+)];
 
 /// Checks that `d` is a diameter in [`DIAMETER_RANGE_UM`], naming `key`.
 fn diameter(l: &LoadedScene, key: &str, d: f64) -> Result<()> {

@@ -48,20 +48,66 @@
 //! grain (`[interface] shape = "sphere"`) it is the distance of its centre to the grain's surface, out to
 //! the box's farthest corner (the bins beyond the grain's clearance to the walls also hold spheres near
 //! the box walls); `axis` is then not used.
+//!
+//! **Convex grains** (a packing with [`crate::geometry::packing::Grains`]) go through the same code, with
+//! the grain's true surface in place of the sphere's:
+//! * the **gap** of two grains is their surface-to-surface distance, negative the penetration depth (the
+//!   length of the shortest translation that separates them), from parry's GJK/EPA
+//!   ([`crate::geometry::contacts::GrainBodies`], single precision about the pair's first centroid: an
+//!   error ~10⁻⁷ of the grain size). Candidates come from the same cell grid with each grain registered by
+//!   its bounding sphere (radius 2r·max|v|): a pair whose bounding spheres are farther apart than the
+//!   search distance cannot be nearer, so the doubling search and the cost linear in N are the spheres'.
+//!   Contacts, coordination, rattlers and flocs follow from these gaps, with r the equivalent-volume
+//!   radius in the tolerance `contact_tolerance · min(r_i, r_j)`; fractions are by the equivalent-volume
+//!   diameter, distances from the interface those of the centroid.
+//! * the **centres' g(r)** bins centroid distances. A grain's centroid can come as near a wall as its
+//!   centroid depth ρ_i = the least distance from the centroid to a face plane (the minimum over
+//!   directions of the support function about the centroid, reached when that face lies on the wall), so
+//!   the window W_i is the box shrunk by ρ_i (around an aggregate grain, less the ball of radius R + ρ_i).
+//!   The estimator assumes the centroids uniform over these windows, which a grain's centroid is not: it
+//!   reaches depths between ρ_i and its bounding radius only in some orientations. Away from the walls
+//!   (beyond a bounding radius) the windows do not matter; near them, read the tail as for spheres, with
+//!   that extra caveat.
+//! * the **`gaps` curve** bins the true surface gap h, normalised by what independently placed,
+//!   isotropically oriented grains give: the pairs at gap ≤ h of grains i and j are those whose centroid
+//!   offset lies in the parallel body (K_i ⊕ −K_j) ⊕ hB, whose volume averaged over isotropic relative
+//!   orientations is Kihara's excluded volume (T. Kihara, Rev. Mod. Phys. 25 (1953) 831; the rotation sum
+//!   formula, Schneider & Weil, Stochastic and Integral Geometry, 2008, Thm 6.1.1)
+//!   V_ij(h) = V_i + V'_j + ½(S_i b̄'_j + S'_j b̄_i), with K_j grown by h (Steiner):
+//!   V'_j = V_j + S_j h + 2π b̄_j h² + 4π h³/3, S'_j = S_j + 4π b̄_j h + 4π h², b̄'_j = b̄_j + 2h (S the
+//!   surface area, b̄ the mean caliper diameter,
+//!   [`crate::geometry::polyhedron::Polyhedron::mean_caliper_diameter`]). Its
+//!   shell dV_ij/dh = S_i + S_j + 2π b̄_i b̄_j + 4π (b̄_i + b̄_j) h + 4π h² takes the place of the spheres'
+//!   4π (h + r_i + r_j)² (which it is for balls: S = 4πr², b̄ = 2r), again from single sums. An ideal gas
+//!   of randomly turned grains gives 1 (tested). Near a wall the grains turn (the orientation profile
+//!   below), so the isotropic shell there is an approximation, as the uniform windows are.
+//!
+//! **Orientation** (grains only): `orientation_profile.csv` gives, per distance bin of
+//! `configuration_profile.csv` (`distance_um` the bin centre), the mean of the second Legendre polynomial
+//! P2(cos θ) = (3 cos² θ − 1)/2 over the grains whose centroids lie in it (`count`), θ the angle between
+//! the grain's shortest body axis (body z, [`crate::geometry::polyhedron`]'s frame, turned into the world
+//! by its quaternion) and the interface normal: the wall axis, or around an aggregate grain the radial
+//! direction at the centroid. P2 is 1 when every shortest axis is along the normal (grains lying flat on
+//! the wall), −½ when every one lies in the plane (grains standing on edge), and 0 on average for
+//! isotropic orientations, with the standard error 1/√(5n) of n grains (the variance of P2 of a uniform
+//! cos θ is 1/5). The manifest (`orientation_p2`) gives the mean, its standard error and the count in the
+//! first bin, in the bulk (from half the largest distance) and over all grains. Spheres have no such file.
 
 use std::io::Write;
 use std::path::Path;
 
+use glamx::DVec3;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
 use super::{PlotSpec, RunContext, Stage, to_table};
 use crate::base::error::Result;
-use crate::base::io::{cell, write_atomic};
-use crate::geometry::contacts::RATTLER_BELOW;
+use crate::base::io::{cell, write_atomic, write_csv_rows};
+use crate::geometry::contacts::{GrainBodies, RATTLER_BELOW};
 use crate::geometry::grid::CellGrid;
 use crate::geometry::interface::{Axis, Grain, Interface, Walls};
 use crate::geometry::packing::Packing;
+use crate::geometry::polyhedron::quat;
 use crate::models::psd::check_edges;
 use crate::scene::LoadedScene;
 
@@ -273,14 +319,34 @@ pub fn flocs(packing: &Packing, floc: &[usize]) -> Flocs {
     }
 }
 
-/// Nearest-neighbour gaps and contact counts of every sphere.
+/// Nearest-neighbour gaps and contact counts of every sphere, or of every grain (their surface gaps
+/// parry's, see the module documentation).
 pub fn per_sphere(packing: &Packing, tolerance: f64) -> PerSphere {
     let s = &packing.spheres;
     let n = s.len();
+    let grains = GrainBodies::of(packing);
+    // What each particle reaches from its centre: its radius, or its bounding sphere for a grain.
+    let reach: Vec<f64> = match &grains {
+        None => s.iter().map(|x| x.radius).collect(),
+        Some(g) => g.bounds.iter().map(|b| b.radius).collect(),
+    };
+    // The surface gap of i and j, or None when it is beyond `limit` (a sphere pair's always).
+    let gap_within = |i: usize, j: usize, limit: f64| -> Option<f64> {
+        match &grains {
+            None => Some(gap(&s[i], &s[j])),
+            Some(g) => {
+                // Ordered, so that the pair's distance is one number whichever grain asks.
+                let (a, b) = (i.min(j), i.max(j));
+                (gap(&g.bounds[a], &g.bounds[b]) <= limit)
+                    .then(|| g.distance(a, b, limit))
+                    .flatten()
+            }
+        }
+    };
     let r_min = s.iter().map(|x| x.radius).fold(f64::INFINITY, f64::min);
     let mut grid = CellGrid::new(packing.box_min, packing.box_max, 2.0 * r_min);
     for (i, x) in s.iter().enumerate() {
-        grid.insert(i as u32, x.center, x.radius);
+        grid.insert(i as u32, x.center, reach[i]);
     }
     let box_diagonal = packing.box_size().iter().map(|l| l * l).sum::<f64>().sqrt();
     let mut stamp = vec![u32::MAX; n];
@@ -292,10 +358,12 @@ pub fn per_sphere(packing: &Packing, tolerance: f64) -> PerSphere {
         let mut search = r_min;
         loop {
             let mut best = f64::INFINITY;
-            grid.neighbours(a.center, a.radius + search, query, &mut stamp, |j| {
+            grid.neighbours(a.center, reach[i] + search, query, &mut stamp, |j| {
                 let j = j as usize;
-                if j != i {
-                    best = best.min(gap(a, &s[j]));
+                if j != i
+                    && let Some(g) = gap_within(i, j, search)
+                {
+                    best = best.min(g);
                 }
             });
             query = query.wrapping_add(1);
@@ -307,12 +375,13 @@ pub fn per_sphere(packing: &Packing, tolerance: f64) -> PerSphere {
         }
         grid.neighbours(
             a.center,
-            a.radius + tolerance * a.radius,
+            reach[i] + tolerance * a.radius,
             query,
             &mut stamp,
             |j| {
                 let j = j as usize;
-                if j != i && gap(a, &s[j]) <= tolerance * a.radius.min(s[j].radius) {
+                let limit = tolerance * a.radius.min(s[j].radius);
+                if j != i && gap_within(i, j, limit).is_some_and(|g| g <= limit) {
                     contacts[i] += 1;
                     sets.union(i, j);
                 }
@@ -498,13 +567,21 @@ pub fn pair_correlation(
     grain: Option<&Grain>,
 ) -> Vec<PairBin> {
     let s = &packing.spheres;
-    let r_big = s.iter().map(|x| x.radius).fold(0.0, f64::max);
+    let grains = GrainBodies::of(packing);
+    // How near a wall each centre can come: its radius, or a grain's centroid depth.
+    let depth: Vec<f64> = match &grains {
+        None => s.iter().map(|x| x.radius).collect(),
+        Some(g) => (0..s.len()).map(|i| g.centroid_depth(i)).collect(),
+    };
+    // What a particle reaches from its centre: its radius, or its bounding sphere for a grain.
+    let reach_of = |i: usize| grains.as_ref().map_or(s[i].radius, |g| g.bounds[i].radius);
+    let r_big = (0..s.len()).map(reach_of).fold(0.0, f64::max);
     let reach = match kind {
         PairDistance::Centres => max,
         PairDistance::Gaps => max + 2.0 * r_big,
     };
-    let windows: Vec<[(f64, f64); 3]> = s.iter().map(|x| window(packing, x.radius)).collect();
-    // The ball about the grain's centre that a centre of radius r cannot enter: R + r.
+    let windows: Vec<[(f64, f64); 3]> = depth.iter().map(|&r| window(packing, r)).collect();
+    // The ball about the grain's centre that a centre of depth r cannot enter: R + r.
     let excluded = |r: f64| grain.map(|g| (g.centre, g.radius + r));
     let volume = |w: &[(f64, f64); 3], r: f64| {
         let full = w.iter().map(|(a, b)| (b - a).max(0.0)).product::<f64>();
@@ -516,8 +593,8 @@ pub fn pair_correlation(
             &windows[i],
             &windows[j],
             g.centre,
-            g.radius + s[i].radius,
-            g.radius + s[j].radius,
+            g.radius + depth[i],
+            g.radius + depth[j],
             h,
         ),
     };
@@ -526,9 +603,18 @@ pub fn pair_correlation(
     let mut pairs = vec![0u64; bins];
     let box_volume = packing.box_volume() - grain.map_or(0.0, |g| g.volume());
     for_pairs_within(packing, reach, |i, j, d| {
-        let x = match kind {
-            PairDistance::Centres => d,
-            PairDistance::Gaps => d - s[i].radius - s[j].radius,
+        let x = match (kind, &grains) {
+            (PairDistance::Centres, _) => d,
+            (PairDistance::Gaps, None) => d - s[i].radius - s[j].radius,
+            (PairDistance::Gaps, Some(g)) => {
+                if d - reach_of(i) - reach_of(j) >= max {
+                    return;
+                }
+                match g.distance(i, j, max) {
+                    Some(x) => x,
+                    None => return,
+                }
+            }
         };
         if !(0.0..max).contains(&x) {
             return;
@@ -553,10 +639,10 @@ pub fn pair_correlation(
     // Σ_{i≠j} w_i w_j (r_i + r_j)^p for p = 0, 1, 2 from single sums, w_i = 1/|W_i| (or 1/|box|).
     let w: Vec<f64> = windows
         .iter()
-        .zip(s)
-        .map(|(win, x)| {
+        .zip(&depth)
+        .map(|(win, &r)| {
             if edge_corrected {
-                1.0 / volume(win, x.radius)
+                1.0 / volume(win, r)
             } else {
                 1.0 / box_volume
             }
@@ -577,13 +663,47 @@ pub fn pair_correlation(
     let c0 = w0 * w0 - q0;
     let c1 = 2.0 * (w1 * w0 - q1);
     let c2 = 2.0 * (w2 * w0 - q2) + 2.0 * (w1 * w1 - q2);
-    let four_pi = 4.0 * std::f64::consts::PI;
+    let pi = std::f64::consts::PI;
+    let four_pi = 4.0 * pi;
+    // Grains: the surface area S_i and mean caliper diameter b̄_i of each, for Kihara's shell
+    // a_ij(h) = S_i + S_j + 2π b̄_i b̄_j + 4π (b̄_i + b̄_j) h + 4π h² (see the module documentation).
+    let kihara = packing.grains.as_ref().map(|g| {
+        let per_shape: Vec<(f64, f64)> = g
+            .shapes
+            .iter()
+            .map(|p| (p.surface_area(), p.mean_caliper_diameter()))
+            .collect();
+        let (area, caliper): (Vec<f64>, Vec<f64>) = s
+            .iter()
+            .zip(&g.poses)
+            .map(|(x, pose)| {
+                let (a, b) = per_shape[pose.shape as usize];
+                let d = 2.0 * x.radius;
+                (a * d * d, b * d)
+            })
+            .unzip();
+        let (ws, wb) = (sum(&|i| w[i] * area[i]), sum(&|i| w[i] * caliper[i]));
+        let (qs, qb, qbb) = (
+            sum(&|i| w[i] * w[i] * area[i]),
+            sum(&|i| w[i] * w[i] * caliper[i]),
+            sum(&|i| w[i] * w[i] * caliper[i] * caliper[i]),
+        );
+        // Σ w_i w_j (S_i + S_j + 2π b̄_i b̄_j), Σ w_i w_j (b̄_i + b̄_j).
+        (
+            2.0 * (ws * w0 - qs) + 2.0 * pi * (wb * wb - qbb),
+            2.0 * (wb * w0 - qb),
+        )
+    });
     // Expected weight in [lo, hi): ∫ 4π Σ w_i w_j (x + s_ij)² dx for gaps, ∫ 4π x² dx Σ w_i w_j for centres.
-    let expected = |lo: f64, hi: f64| match kind {
-        PairDistance::Centres => four_pi * c0 * (hi.powi(3) - lo.powi(3)) / 3.0,
-        PairDistance::Gaps => {
+    let expected = |lo: f64, hi: f64| match (kind, kihara) {
+        (PairDistance::Centres, _) => four_pi * c0 * (hi.powi(3) - lo.powi(3)) / 3.0,
+        (PairDistance::Gaps, None) => {
             let f = |x: f64| c0 * x.powi(3) / 3.0 + c1 * x * x + c2 * x;
             four_pi * (f(hi) - f(lo))
+        }
+        (PairDistance::Gaps, Some((a0, a1))) => {
+            let f = |x: f64| a0 * x + 2.0 * pi * a1 * x * x + four_pi * c0 * x.powi(3) / 3.0;
+            f(hi) - f(lo)
         }
     };
     (0..bins)
@@ -626,7 +746,7 @@ fn for_pairs_within(packing: &Packing, reach: f64, mut f: impl FnMut(usize, usiz
 }
 
 /// The charts `sweep collect` draws.
-const PLOTS: [PlotSpec; 4] = [
+const PLOTS: [PlotSpec; 5] = [
     PlotSpec {
         table: "nearest_neighbour.csv",
         x: "gap_max_um",
@@ -663,6 +783,16 @@ const PLOTS: [PlotSpec; 4] = [
         filter: None,
         cut_outliers: true,
     },
+    // Grains only (spheres have no orientation, and no such table).
+    PlotSpec {
+        table: "orientation_profile.csv",
+        x: "distance_um",
+        x_label: "distance to the interface (µm)",
+        quantity: "p2",
+        y_label: "P2 of the shortest axis against the interface normal",
+        filter: None,
+        cut_outliers: false,
+    },
 ];
 
 /// The configuration stage.
@@ -680,6 +810,7 @@ impl Stage for ConfigurationStage {
             "contacts.csv",
             "configuration_profile.csv",
             "clusters.csv",
+            "orientation_profile.csv",
         ]
     }
 
@@ -700,6 +831,7 @@ impl Stage for ConfigurationStage {
             "contacts.csv",
             "configuration_profile.csv",
             "clusters.csv",
+            "orientation_profile.csv",
         ]
     }
 
@@ -769,6 +901,17 @@ impl Stage for ConfigurationStage {
         )?;
         let floc = flocs(packing, &per.floc);
         write_clusters(&ctx.out.join("clusters.csv"), &floc)?;
+        let orientation = orientation_p2(packing, interface)
+            .map(|p2| {
+                write_orientation_profile(
+                    &ctx.out.join("orientation_profile.csv"),
+                    packing,
+                    interface,
+                    settings.profile_bin_um,
+                    &p2,
+                )
+            })
+            .transpose()?;
 
         let mut finite: Vec<f64> = per
             .nn_gap
@@ -782,7 +925,7 @@ impl Stage for ConfigurationStage {
         };
         let total_contacts: usize = per.contacts.iter().sum::<usize>() / 2;
         let n = packing.spheres.len();
-        Ok(json!({
+        let mut results = json!({
             "nearest_neighbour_gap_um": {
                 "mean": (!finite.is_empty()).then(|| finite.iter().sum::<f64>() / finite.len() as f64),
                 "q10": quantile(0.1), "q25": quantile(0.25), "median": quantile(0.5),
@@ -805,7 +948,11 @@ impl Stage for ConfigurationStage {
                     .sum::<f64>()
                     / n.max(1) as f64,
             },
-        }))
+        });
+        if let Some(o) = orientation {
+            results["orientation_p2"] = o;
+        }
+        Ok(results)
     }
 }
 
@@ -956,6 +1103,38 @@ fn write_clusters(path: &Path, flocs: &Flocs) -> Result<()> {
     })
 }
 
+/// The distance bins of the profiles against the interface: width `bin` from 0 out to the largest
+/// distance, the last bin cut there.
+struct DistanceBins {
+    bin: f64,
+    half: f64,
+    count: usize,
+}
+
+impl DistanceBins {
+    fn of(walls: &dyn Interface, bin: f64) -> DistanceBins {
+        let half = walls.max_distance();
+        DistanceBins {
+            bin,
+            half,
+            count: ((half / bin).ceil() as usize).max(1),
+        }
+    }
+
+    /// The bin of distance `dist`.
+    fn index(&self, dist: f64) -> usize {
+        ((dist / self.bin) as usize).min(self.count - 1)
+    }
+
+    /// The distances [a, b] of bin `k`.
+    fn bounds(&self, k: usize) -> (f64, f64) {
+        (
+            k as f64 * self.bin,
+            ((k + 1) as f64 * self.bin).min(self.half),
+        )
+    }
+}
+
 fn write_profile(
     path: &Path,
     packing: &Packing,
@@ -963,16 +1142,15 @@ fn write_profile(
     bin: f64,
     per: &PerSphere,
 ) -> Result<()> {
-    let half = walls.max_distance();
-    let bins = ((half / bin).ceil() as usize).max(1);
+    let layers = DistanceBins::of(walls, bin);
+    let bins = layers.count;
     let mut count = vec![0usize; bins];
     let mut gap_sum = vec![0.0; bins];
     let mut gap_n = vec![0usize; bins];
     let mut z = vec![0usize; bins];
     let mut rattlers = vec![0usize; bins];
     for (i, s) in packing.spheres.iter().enumerate() {
-        let dist = walls.distance(s.center);
-        let k = ((dist / bin) as usize).min(bins - 1);
+        let k = layers.index(walls.distance(s.center));
         count[k] += 1;
         if per.nn_gap[i].is_finite() {
             gap_sum[k] += per.nn_gap[i];
@@ -987,7 +1165,7 @@ fn write_profile(
             "distance_um,distance_min_um,distance_max_um,particles,mean_nn_gap_um,coordination,rattler_fraction"
         )?;
         for k in 0..bins {
-            let (a, b) = (k as f64 * bin, ((k + 1) as f64 * bin).min(half));
+            let (a, b) = layers.bounds(k);
             let m = count[k].max(1) as f64;
             let gap = if gap_n[k] > 0 {
                 (gap_sum[k] / gap_n[k] as f64).to_string()
@@ -1008,6 +1186,100 @@ fn write_profile(
         }
         Ok(())
     })
+}
+
+/// P2(cos θ) = (3 cos² θ − 1)/2 of every grain, θ the angle between its shortest body axis (body z,
+/// rotated into the world by its quaternion) and the interface normal at its centroid; None for spheres.
+pub fn orientation_p2(packing: &Packing, interface: &dyn Interface) -> Option<Vec<f64>> {
+    let grains = packing.grains.as_ref()?;
+    Some(
+        packing
+            .spheres
+            .iter()
+            .zip(&grains.poses)
+            .map(|(s, pose)| {
+                let axis = quat(pose.q) * DVec3::Z;
+                let c = axis.dot(DVec3::from_array(interface.normal(s.center)));
+                1.5 * c * c - 0.5
+            })
+            .collect(),
+    )
+}
+
+/// A row of `orientation_profile.csv`.
+#[derive(Debug, Clone, Serialize)]
+struct OrientationRow {
+    distance_um: f64,
+    /// Empty when the layer holds no grain.
+    p2: Option<f64>,
+    count: usize,
+}
+
+/// The mean, its standard error (empty below two values) and the count of `values`.
+fn mean_and_error(values: impl Iterator<Item = f64>) -> Value {
+    let v: Vec<f64> = values.collect();
+    let n = v.len();
+    let mean = (n > 0).then(|| v.iter().sum::<f64>() / n as f64);
+    let error = mean.filter(|_| n > 1).map(|m| {
+        let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64;
+        (var / n as f64).sqrt()
+    });
+    json!({ "p2": mean, "standard_error": error, "count": n })
+}
+
+/// Writes `orientation_profile.csv` (the mean P2 of the grains whose centroids lie in each distance bin)
+/// and returns the manifest's summary: the first layer, the bulk (from half the largest distance) and all.
+fn write_orientation_profile(
+    path: &Path,
+    packing: &Packing,
+    walls: &dyn Interface,
+    bin: f64,
+    p2: &[f64],
+) -> Result<Value> {
+    let layers = DistanceBins::of(walls, bin);
+    let dist: Vec<f64> = packing
+        .spheres
+        .iter()
+        .map(|s| walls.distance(s.center))
+        .collect();
+    let mut sum = vec![0.0; layers.count];
+    let mut count = vec![0usize; layers.count];
+    for (&d, &p) in dist.iter().zip(p2) {
+        let k = layers.index(d);
+        sum[k] += p;
+        count[k] += 1;
+    }
+    let rows: Vec<OrientationRow> = (0..layers.count)
+        .map(|k| {
+            let (a, b) = layers.bounds(k);
+            OrientationRow {
+                distance_um: 0.5 * (a + b),
+                p2: (count[k] > 0).then(|| sum[k] / count[k] as f64),
+                count: count[k],
+            }
+        })
+        .collect();
+    write_csv_rows(path, &rows)?;
+    let (a, b) = layers.bounds(0);
+    let bulk_from = walls.default_bulk_from();
+    let pick = |keep: &dyn Fn(f64) -> bool| {
+        mean_and_error(
+            dist.iter()
+                .zip(p2)
+                .filter(|(d, _)| keep(**d))
+                .map(|(_, &p)| p),
+        )
+    };
+    let mut first = pick(&|d| layers.index(d) == 0);
+    first["distance_min_um"] = json!(a);
+    first["distance_max_um"] = json!(b);
+    let mut bulk = pick(&|d| d >= bulk_from);
+    bulk["distance_min_um"] = json!(bulk_from);
+    Ok(json!({
+        "first_layer": first,
+        "bulk": bulk,
+        "all": pick(&|_| true),
+    }))
 }
 
 #[cfg(test)]
@@ -1276,6 +1548,293 @@ mod tests {
         let f = flocs(&open, &per_sphere(&open, 0.01).floc);
         assert_eq!((f.largest, f.count[1]), (1, 125));
         assert!((f.volume[1] - 1.0).abs() < 1e-12);
+    }
+
+    /// The normalised cube (volume π/6) and its edge e = (π/6)^(1/3): a cube of radius r has half-edge
+    /// e·r.
+    fn unit_cube() -> (crate::geometry::polyhedron::Polyhedron, f64) {
+        let mut points = Vec::new();
+        for x in [-1.0, 1.0] {
+            for y in [-1.0, 1.0] {
+                for z in [-1.0, 1.0] {
+                    points.push([x, y, z]);
+                }
+            }
+        }
+        let cube = crate::geometry::polyhedron::Polyhedron::hull(&points)
+            .unwrap()
+            .normalised();
+        (cube, (std::f64::consts::PI / 6.0).cbrt())
+    }
+
+    /// Grains of the shapes `shapes` in the box 0–`l` µm: (centre, radius, shape, quaternion) each.
+    fn grains(
+        l: f64,
+        shapes: Vec<crate::geometry::polyhedron::Polyhedron>,
+        g: &[([f64; 3], f64, u32, [f64; 4])],
+    ) -> Packing {
+        use crate::geometry::packing::{Grains, Pose};
+        Packing {
+            box_min: [0.0; 3],
+            box_max: [l; 3],
+            spheres: g
+                .iter()
+                .enumerate()
+                .map(|(i, &(center, radius, _, _))| Sphere {
+                    id: i as u64,
+                    center,
+                    radius,
+                })
+                .collect(),
+            grains: Some(Grains {
+                shapes,
+                poses: g.iter().map(|&(_, _, shape, q)| Pose { shape, q }).collect(),
+            }),
+        }
+    }
+
+    const IDENTITY: [f64; 4] = [1.0, 0.0, 0.0, 0.0];
+
+    /// The quaternion [w, x, y, z] that turns `from` onto `to`.
+    fn turning(from: [f64; 3], to: [f64; 3]) -> [f64; 4] {
+        let q = glamx::DQuat::from_rotation_arc(
+            DVec3::from_array(from).normalize(),
+            DVec3::from_array(to).normalize(),
+        );
+        [q.w, q.x, q.y, q.z]
+    }
+
+    #[test]
+    fn two_cubes_face_to_face_have_their_face_gap() {
+        // Cube A (r = 1: half-edge e) and cube B (r = 0.5: half-edge e/2), faces parallel, centres
+        // 1.5 e + g apart along x, B offset sideways within A's face: the gap is g exactly. Their
+        // equivalent spheres (radii 1 and 0.5) would overlap by 1.5 (1 − e) − g.
+        let (cube, e) = unit_cube();
+        for g in [0.0, 0.01, 0.3, 2.0] {
+            let p = grains(
+                20.0,
+                vec![cube.clone()],
+                &[
+                    ([10.0, 10.0, 10.0], 1.0, 0, IDENTITY),
+                    ([10.0 + 1.5 * e + g, 10.2, 9.9], 0.5, 0, IDENTITY),
+                ],
+            );
+            let per = per_sphere(&p, 0.01);
+            for k in 0..2 {
+                assert!((per.nn_gap[k] - g).abs() < 1e-5, "g = {g}: {:?}", per.nn_gap);
+            }
+        }
+    }
+
+    #[test]
+    fn a_cube_vertex_towards_a_face_has_the_vertex_gap_or_depth() {
+        // Cube B (r = 1) turned so that its body diagonal points at cube A's face x = 10 + e: its vertex,
+        // √3 e from its centre, is the nearest point, so the gap is D − e − √3 e; pressed in by δ it is −δ.
+        let (cube, e) = unit_cube();
+        let q = turning([-1.0, -1.0, -1.0], [-1.0, 0.0, 0.0]);
+        for g in [0.2, 0.004, -0.01] {
+            let d = e + 3f64.sqrt() * e + g;
+            let p = grains(
+                20.0,
+                vec![cube.clone()],
+                &[
+                    ([10.0, 10.0, 10.0], 1.0, 0, IDENTITY),
+                    ([10.0 + d, 10.0, 10.0], 1.0, 0, q),
+                ],
+            );
+            let per = per_sphere(&p, 0.01);
+            for k in 0..2 {
+                assert!((per.nn_gap[k] - g).abs() < 1e-5, "g = {g}: {:?}", per.nn_gap);
+            }
+            // A contact at g ≤ 0.01 r.
+            assert_eq!(per.contacts, vec![usize::from(g <= 0.01); 2], "g = {g}");
+        }
+    }
+
+    #[test]
+    fn the_nearest_grain_by_surface_is_found_beyond_a_nearer_centre() {
+        // A at the centre; B beside it along +x, face to face with a gap of 0.3; C along −x turned 45°
+        // about z, its edge (√2 e from its centre) 0.1 from A's face. C's centre is farther than B's
+        // (2.05 against 1.91 µm), its surface nearer.
+        let (cube, e) = unit_cube();
+        let h = (std::f64::consts::FRAC_PI_8.cos(), std::f64::consts::FRAC_PI_8.sin());
+        let p = grains(
+            20.0,
+            vec![cube],
+            &[
+                ([10.0, 10.0, 10.0], 1.0, 0, IDENTITY),
+                ([10.0 + 2.0 * e + 0.3, 10.0, 10.0], 1.0, 0, IDENTITY),
+                (
+                    [10.0 - e - 2f64.sqrt() * e - 0.1, 10.0, 10.0],
+                    1.0,
+                    0,
+                    [h.0, 0.0, 0.0, h.1],
+                ),
+            ],
+        );
+        assert!(2.0 * e + 0.3 < e + 2f64.sqrt() * e + 0.1);
+        let per = per_sphere(&p, 0.01);
+        for (k, want) in [0.1, 0.3, 0.1].into_iter().enumerate() {
+            assert!((per.nn_gap[k] - want).abs() < 1e-5, "{k}: {:?}", per.nn_gap);
+        }
+    }
+
+    #[test]
+    fn touching_grains_are_contacts_up_to_the_tolerance_edge() {
+        // Cubes of r = 1 and 0.5 face to face: a contact while the gap is within 0.01 · 0.5 = 0.005 µm
+        // (face on face included), none just beyond; B, C, A in a chain form one floc.
+        let (cube, e) = unit_cube();
+        for (g, touching) in [(0.0, true), (0.004995, true), (0.005005, false), (0.05, false)] {
+            let p = grains(
+                20.0,
+                vec![cube.clone()],
+                &[
+                    ([10.0, 10.0, 10.0], 1.0, 0, IDENTITY),
+                    ([10.0 + 1.5 * e + g, 10.0, 10.0], 0.5, 0, IDENTITY),
+                ],
+            );
+            let per = per_sphere(&p, 0.01);
+            assert_eq!(per.contacts, vec![usize::from(touching); 2], "g = {g}");
+            let f = flocs(&p, &per.floc);
+            assert_eq!(f.largest, if touching { 2 } else { 1 }, "g = {g}");
+        }
+    }
+
+    #[test]
+    fn an_ideal_gas_of_turned_grains_has_pair_correlations_one() {
+        // Overlapping grains of two shapes (a cube and a 2 : 1.5 : 1 box) and two sizes, each centroid
+        // uniform in its window (the box shrunk by its centroid depth), each orientation uniform
+        // (Shoemake): both curves are 1 within their count statistics, the gaps' through Kihara's shell
+        // (the spheres' shell 4π (h + r_i + r_j)² would put it ~20 % off: a cube of unit equivalent
+        // diameter has 1.24 times the sphere's surface).
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (cube, _) = unit_cube();
+        let mut points = Vec::new();
+        for x in [-2.0, 2.0] {
+            for y in [-1.5, 1.5] {
+                for z in [-1.0, 1.0] {
+                    points.push([x, y, z]);
+                }
+            }
+        }
+        let slab = crate::geometry::polyhedron::Polyhedron::hull(&points)
+            .unwrap()
+            .normalised();
+        let depth = |p: &crate::geometry::polyhedron::Polyhedron| {
+            p.face_planes().iter().map(|&(_, d)| d).fold(f64::INFINITY, f64::min)
+        };
+        let depths = [depth(&cube), depth(&slab)];
+        let l = 30.0;
+        let list: Vec<([f64; 3], f64, u32, [f64; 4])> = (0..3000)
+            .map(|i| {
+                let r = if i % 3 == 0 { 2.0 } else { 0.5 };
+                let shape = (i % 2) as u32;
+                let rho = 2.0 * r * depths[shape as usize];
+                let c = [0, 1, 2].map(|_| rng.random_range(rho..l - rho));
+                let q = crate::methods::grains::shoemake(
+                    rng.random_range(0.0..1.0),
+                    rng.random_range(0.0..1.0),
+                    rng.random_range(0.0..1.0),
+                );
+                (c, r, shape, q)
+            })
+            .collect();
+        let p = grains(l, vec![cube, slab], &list);
+        // 40,000 to 194,000 ordered pairs a bin (measured: within 0.9 % of 1).
+        let gaps = pair_correlation(&p, PairDistance::Gaps, 6.0, 6, true, None);
+        for b in &gaps {
+            assert!((b.g - 1.0).abs() < 0.02, "{b:?}");
+        }
+        // The first bin holds 1,530 pairs (2.6 % statistics): left out, as for spheres.
+        let centres = pair_correlation(&p, PairDistance::Centres, 8.0, 8, true, None);
+        for b in &centres[1..] {
+            assert!((b.g - 1.0).abs() < 0.05, "{b:?}");
+        }
+    }
+
+    #[test]
+    fn the_orientation_profile_of_known_orientations() {
+        let (cube, e) = unit_cube();
+        let walls_x = |p: &Packing| Walls::of(p, 0);
+        // Shortest axes (body z) along x, the wall normal: P2 = 1; in the y–z plane: −1/2.
+        let along = turning([0.0, 0.0, 1.0], [1.0, 0.0, 0.0]);
+        let tilted = turning([0.0, 0.0, 1.0], [0.0, 0.6, 0.8]);
+        let layer = |q: [f64; 4]| -> Vec<([f64; 3], f64, u32, [f64; 4])> {
+            (0..4)
+                .map(|k| ([e + 0.01 + 9.0 * (k % 2) as f64, 2.0 + 4.0 * k as f64, 10.0], 1.0, 0, q))
+                .collect()
+        };
+        for (q, want) in [(along, 1.0), (tilted, -0.5), (IDENTITY, -0.5)] {
+            let p = grains(20.0, vec![cube.clone()], &layer(q));
+            let p2 = orientation_p2(&p, &walls_x(&p)).unwrap();
+            for v in &p2 {
+                assert!((v - want).abs() < 1e-12, "{q:?}: {p2:?}");
+            }
+        }
+        // Around an aggregate grain, radial shortest axes give 1 whatever the direction.
+        let grain = Grain::centred([0.0; 3], [40.0; 3], 5.0);
+        let list: Vec<_> = [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [1.0, 1.0, 1.0], [-0.3, 0.2, 0.9]]
+            .iter()
+            .map(|d| {
+                let n = DVec3::from_array(*d).normalize();
+                let c = DVec3::splat(20.0) + 8.0 * n;
+                (c.to_array(), 1.0, 0, turning([0.0, 0.0, 1.0], *d))
+            })
+            .collect();
+        let p = grains(40.0, vec![cube.clone()], &list);
+        for v in orientation_p2(&p, &grain).unwrap() {
+            assert!((v - 1.0).abs() < 1e-12, "{v}");
+        }
+        // Spheres have none.
+        assert!(orientation_p2(&lattice(2, 3.0, 1.0), &walls_x(&p)).is_none());
+    }
+
+    #[test]
+    fn random_orientations_have_p2_zero_within_the_standard_error() {
+        // n uniformly random orientations: the mean P2 is 0 with standard error 1/√(5n); the file has
+        // the stage's bins (2 µm out to half the 20 µm box: 5 rows) and the manifest's summary its
+        // standard error.
+        let (cube, _) = unit_cube();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        let n = 4000;
+        let list: Vec<_> = (0..n)
+            .map(|_| {
+                let c = [0, 1, 2].map(|_| rng.random_range(1.0..19.0));
+                let q = crate::methods::grains::shoemake(
+                    rng.random_range(0.0..1.0),
+                    rng.random_range(0.0..1.0),
+                    rng.random_range(0.0..1.0),
+                );
+                (c, 0.5, 0, q)
+            })
+            .collect();
+        let p = grains(20.0, vec![cube], &list);
+        let walls = Walls::of(&p, 0);
+        let p2 = orientation_p2(&p, &walls).unwrap();
+        let mean = p2.iter().sum::<f64>() / n as f64;
+        let se = 1.0 / (5.0 * n as f64).sqrt();
+        assert!(mean.abs() < 3.0 * se, "{mean} against {se}");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("orientation_profile.csv");
+        let summary = write_orientation_profile(&path, &p, &walls, 2.0, &p2).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut lines = text.lines();
+        assert_eq!(lines.next(), Some("distance_um,p2,count"));
+        let rows: Vec<Vec<f64>> = lines
+            .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+            .collect();
+        assert_eq!(rows.len(), 5);
+        assert_eq!(rows.iter().map(|r| r[2] as usize).sum::<usize>(), n);
+        for (k, r) in rows.iter().enumerate() {
+            assert_eq!(r[0], 2.0 * k as f64 + 1.0);
+            assert!(r[1].abs() < 4.0 / (5.0 * r[2]).sqrt(), "{r:?}");
+        }
+        let all = &summary["all"];
+        assert_eq!(all["count"], n);
+        assert!((all["p2"].as_f64().unwrap() - mean).abs() < 1e-12);
+        let error = all["standard_error"].as_f64().unwrap();
+        assert!((error / se - 1.0).abs() < 0.1, "{error} against {se}");
+        assert_eq!(summary["first_layer"]["count"].as_u64(), Some(rows[0][2] as u64));
     }
 
     #[test]

@@ -5,7 +5,8 @@
 //!   ([`crate::geometry::lammps`]; `type` = 1 + the size fraction of `fractions_um`).
 //! * `"vcctl"`: `packing.img` and `packing.pimg`, the VCCTL/CEMHYD3D phase and particle images at voxel
 //!   edge `vcctl_voxel_um` ([`crate::models::vcctl`]); the manifest reports the voxel solid fraction against
-//!   the exact φ.
+//!   the exact φ. Convex grains are voxelised exactly by their face planes ([`crate::models::vcctl`]);
+//!   the dump carries their orientations ([`crate::geometry::lammps`]).
 //!
 //! Lengths in µm.
 
