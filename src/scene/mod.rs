@@ -560,8 +560,9 @@ impl LoadedScene {
 
     /// What a run is of, for titles, each part with the scene key it shows: the cement
     /// ([`Cement::label`], `cement`), the mix ([`Self::mix_label`], `mix.water_cement`,
-    /// `mix.volume_fraction` or `mix.particles`, whichever it names) and, around a grain, its radius
-    /// (`interface.radius_um`).
+    /// `mix.volume_fraction` or `mix.particles`, whichever it names), around a grain its radius
+    /// (`interface.radius_um`) and, for particles that are not spheres, their shape (`shape`: "shape
+    /// cement"; nothing for spheres).
     pub fn identity(&self) -> Vec<(&'static str, String)> {
         let mut parts = vec![("cement", self.scene.cement.label())];
         if let (Some(mix), Some(label)) = (&self.scene.mix, self.mix_label()) {
@@ -574,6 +575,9 @@ impl LoadedScene {
         }
         if let Some(r) = self.grain_radius() {
             parts.push(("interface.radius_um", format!("grain R {r} µm")));
+        }
+        if let Some(shape) = self.grain_shape() {
+            parts.push(("shape", format!("shape {}", shape.kind.name())));
         }
         parts
     }
@@ -1452,6 +1456,11 @@ mod tests {
              [mix]\nparticles = 10\nvolume_fraction = \"jammed\"\n",
         );
         assert_eq!(l.caption(), "quick — sizes 5, 10 µm, φ jammed, seed 7");
+        // Grains name their shape; kind = "sphere" is the spheres' caption.
+        let l = load(&format!("cement = \"PCA\"\n{mix}[shape]\nkind = \"cement\"\n"));
+        assert_eq!(l.caption(), "quick — PCA, w/c 0.40, shape cement, seed 7");
+        let l = load(&format!("cement = \"PCA\"\n{mix}[shape]\nkind = \"sphere\"\n"));
+        assert_eq!(l.caption(), "quick — PCA, w/c 0.40, seed 7");
         assert_eq!(caption("study", &[]), "study");
     }
 }
