@@ -780,7 +780,12 @@ mod tests {
         let t = corner_tetrahedron().face_planes();
         let slanted = t.iter().find(|(n, _)| n.iter().all(|&x| x > 0.0)).unwrap();
         assert!((slanted.1 - 1.0 / 3f64.sqrt()).abs() < 1e-12);
-        assert!(slanted.0.iter().all(|&x| (x - 1.0 / 3f64.sqrt()).abs() < 1e-12));
+        assert!(
+            slanted
+                .0
+                .iter()
+                .all(|&x| (x - 1.0 / 3f64.sqrt()).abs() < 1e-12)
+        );
     }
 
     #[test]

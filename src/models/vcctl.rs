@@ -248,11 +248,17 @@ pub fn voxelize(packing: &Packing, p: &Params) -> Result<Image, String> {
             grains.shapes.iter().map(|s| s.face_planes()).collect();
         for (row, (s, pose)) in packing.spheres.iter().zip(&grains.poses).enumerate() {
             let world = grain_planes(&planes[pose.shape as usize], s.center, s.radius, pose.q);
-            let corners = grains.shapes[pose.shape as usize].world_vertices(s.center, s.radius, pose.q);
-            let (bmin, bmax) = corners.iter().fold(
-                ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
-                |(a, b), v| ([0, 1, 2].map(|k| a[k].min(v[k])), [0, 1, 2].map(|k| b[k].max(v[k]))),
-            );
+            let corners =
+                grains.shapes[pose.shape as usize].world_vertices(s.center, s.radius, pose.q);
+            let (bmin, bmax) =
+                corners
+                    .iter()
+                    .fold(([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]), |(a, b), v| {
+                        (
+                            [0, 1, 2].map(|k| a[k].min(v[k])),
+                            [0, 1, 2].map(|k| b[k].max(v[k])),
+                        )
+                    });
             for ix in span(bmin[0], bmax[0], lo[0], v, n[0]) {
                 let x = lo[0] + (ix as f64 + 0.5) * v;
                 for iy in span(bmin[1], bmax[1], lo[1], v, n[1]) {
@@ -325,7 +331,12 @@ pub fn voxelize(packing: &Packing, p: &Params) -> Result<Image, String> {
 
 /// The face planes n·x = d of a grain in the world: the body-frame planes `body` (unit diameter, about
 /// the centroid) rotated by `q`, scaled by 2r and moved to `center` (µm).
-fn grain_planes(body: &[([f64; 3], f64)], center: [f64; 3], r: f64, q: [f64; 4]) -> Vec<(DVec3, f64)> {
+fn grain_planes(
+    body: &[([f64; 3], f64)],
+    center: [f64; 3],
+    r: f64,
+    q: [f64; 4],
+) -> Vec<(DVec3, f64)> {
     let rot = quat(q);
     let c = DVec3::from_array(center);
     body.iter()

@@ -1457,9 +1457,13 @@ mod tests {
         );
         assert_eq!(l.caption(), "quick — sizes 5, 10 µm, φ jammed, seed 7");
         // Grains name their shape; kind = "sphere" is the spheres' caption.
-        let l = load(&format!("cement = \"PCA\"\n{mix}[shape]\nkind = \"cement\"\n"));
+        let l = load(&format!(
+            "cement = \"PCA\"\n{mix}[shape]\nkind = \"cement\"\n"
+        ));
         assert_eq!(l.caption(), "quick — PCA, w/c 0.40, shape cement, seed 7");
-        let l = load(&format!("cement = \"PCA\"\n{mix}[shape]\nkind = \"sphere\"\n"));
+        let l = load(&format!(
+            "cement = \"PCA\"\n{mix}[shape]\nkind = \"sphere\"\n"
+        ));
         assert_eq!(l.caption(), "quick — PCA, w/c 0.40, seed 7");
         assert_eq!(caption("study", &[]), "study");
     }

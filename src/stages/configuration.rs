@@ -1588,7 +1588,10 @@ mod tests {
                 .collect(),
             grains: Some(Grains {
                 shapes,
-                poses: g.iter().map(|&(_, _, shape, q)| Pose { shape, q }).collect(),
+                poses: g
+                    .iter()
+                    .map(|&(_, _, shape, q)| Pose { shape, q })
+                    .collect(),
             }),
         }
     }
@@ -1621,7 +1624,11 @@ mod tests {
             );
             let per = per_sphere(&p, 0.01);
             for k in 0..2 {
-                assert!((per.nn_gap[k] - g).abs() < 1e-5, "g = {g}: {:?}", per.nn_gap);
+                assert!(
+                    (per.nn_gap[k] - g).abs() < 1e-5,
+                    "g = {g}: {:?}",
+                    per.nn_gap
+                );
             }
         }
     }
@@ -1644,7 +1651,11 @@ mod tests {
             );
             let per = per_sphere(&p, 0.01);
             for k in 0..2 {
-                assert!((per.nn_gap[k] - g).abs() < 1e-5, "g = {g}: {:?}", per.nn_gap);
+                assert!(
+                    (per.nn_gap[k] - g).abs() < 1e-5,
+                    "g = {g}: {:?}",
+                    per.nn_gap
+                );
             }
             // A contact at g ≤ 0.01 r.
             assert_eq!(per.contacts, vec![usize::from(g <= 0.01); 2], "g = {g}");
@@ -1657,7 +1668,10 @@ mod tests {
         // about z, its edge (√2 e from its centre) 0.1 from A's face. C's centre is farther than B's
         // (2.05 against 1.91 µm), its surface nearer.
         let (cube, e) = unit_cube();
-        let h = (std::f64::consts::FRAC_PI_8.cos(), std::f64::consts::FRAC_PI_8.sin());
+        let h = (
+            std::f64::consts::FRAC_PI_8.cos(),
+            std::f64::consts::FRAC_PI_8.sin(),
+        );
         let p = grains(
             20.0,
             vec![cube],
@@ -1684,7 +1698,12 @@ mod tests {
         // Cubes of r = 1 and 0.5 face to face: a contact while the gap is within 0.01 · 0.5 = 0.005 µm
         // (face on face included), none just beyond; B, C, A in a chain form one floc.
         let (cube, e) = unit_cube();
-        for (g, touching) in [(0.0, true), (0.004995, true), (0.005005, false), (0.05, false)] {
+        for (g, touching) in [
+            (0.0, true),
+            (0.004995, true),
+            (0.005005, false),
+            (0.05, false),
+        ] {
             let p = grains(
                 20.0,
                 vec![cube.clone()],
@@ -1721,7 +1740,10 @@ mod tests {
             .unwrap()
             .normalised();
         let depth = |p: &crate::geometry::polyhedron::Polyhedron| {
-            p.face_planes().iter().map(|&(_, d)| d).fold(f64::INFINITY, f64::min)
+            p.face_planes()
+                .iter()
+                .map(|&(_, d)| d)
+                .fold(f64::INFINITY, f64::min)
         };
         let depths = [depth(&cube), depth(&slab)];
         let l = 30.0;
@@ -1761,7 +1783,14 @@ mod tests {
         let tilted = turning([0.0, 0.0, 1.0], [0.0, 0.6, 0.8]);
         let layer = |q: [f64; 4]| -> Vec<([f64; 3], f64, u32, [f64; 4])> {
             (0..4)
-                .map(|k| ([e + 0.01 + 9.0 * (k % 2) as f64, 2.0 + 4.0 * k as f64, 10.0], 1.0, 0, q))
+                .map(|k| {
+                    (
+                        [e + 0.01 + 9.0 * (k % 2) as f64, 2.0 + 4.0 * k as f64, 10.0],
+                        1.0,
+                        0,
+                        q,
+                    )
+                })
                 .collect()
         };
         for (q, want) in [(along, 1.0), (tilted, -0.5), (IDENTITY, -0.5)] {
@@ -1773,14 +1802,19 @@ mod tests {
         }
         // Around an aggregate grain, radial shortest axes give 1 whatever the direction.
         let grain = Grain::centred([0.0; 3], [40.0; 3], 5.0);
-        let list: Vec<_> = [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [1.0, 1.0, 1.0], [-0.3, 0.2, 0.9]]
-            .iter()
-            .map(|d| {
-                let n = DVec3::from_array(*d).normalize();
-                let c = DVec3::splat(20.0) + 8.0 * n;
-                (c.to_array(), 1.0, 0, turning([0.0, 0.0, 1.0], *d))
-            })
-            .collect();
+        let list: Vec<_> = [
+            [1.0, 0.0, 0.0],
+            [0.0, -1.0, 0.0],
+            [1.0, 1.0, 1.0],
+            [-0.3, 0.2, 0.9],
+        ]
+        .iter()
+        .map(|d| {
+            let n = DVec3::from_array(*d).normalize();
+            let c = DVec3::splat(20.0) + 8.0 * n;
+            (c.to_array(), 1.0, 0, turning([0.0, 0.0, 1.0], *d))
+        })
+        .collect();
         let p = grains(40.0, vec![cube.clone()], &list);
         for v in orientation_p2(&p, &grain).unwrap() {
             assert!((v - 1.0).abs() < 1e-12, "{v}");
@@ -1834,7 +1868,10 @@ mod tests {
         assert!((all["p2"].as_f64().unwrap() - mean).abs() < 1e-12);
         let error = all["standard_error"].as_f64().unwrap();
         assert!((error / se - 1.0).abs() < 0.1, "{error} against {se}");
-        assert_eq!(summary["first_layer"]["count"].as_u64(), Some(rows[0][2] as u64));
+        assert_eq!(
+            summary["first_layer"]["count"].as_u64(),
+            Some(rows[0][2] as u64)
+        );
     }
 
     #[test]
