@@ -560,8 +560,9 @@ impl LoadedScene {
 
     /// What a run is of, for titles, each part with the scene key it shows: the cement
     /// ([`Cement::label`], `cement`), the mix ([`Self::mix_label`], `mix.water_cement`,
-    /// `mix.volume_fraction` or `mix.particles`, whichever it names) and, around a grain, its radius
-    /// (`interface.radius_um`).
+    /// `mix.volume_fraction` or `mix.particles`, whichever it names), around a grain its radius
+    /// (`interface.radius_um`) and, for particles that are not spheres, their shape (`shape`: "shape
+    /// cement"; nothing for spheres).
     pub fn identity(&self) -> Vec<(&'static str, String)> {
         let mut parts = vec![("cement", self.scene.cement.label())];
         if let (Some(mix), Some(label)) = (&self.scene.mix, self.mix_label()) {
@@ -574,6 +575,9 @@ impl LoadedScene {
         }
         if let Some(r) = self.grain_radius() {
             parts.push(("interface.radius_um", format!("grain R {r} µm")));
+        }
+        if let Some(shape) = self.grain_shape() {
+            parts.push(("shape", format!("shape {}", shape.kind.name())));
         }
         parts
     }
@@ -1057,19 +1061,6 @@ fn validate(l: &LoadedScene) -> Result<()> {
             (Shape::Walls, None) => {}
         }
     }
-    if let Some(shape) = l.grain_shape() {
-        for (table, why) in GRAIN_STAGES_NOT_BUILT {
-            if l.has_table(table) {
-                return Err(l.value_error(
-                    table,
-                    format!(
-                        "[{table}] cannot run with [shape] kind = \"{}\" yet: {why}; remove [{table}] or [shape] (or give kind = \"sphere\")",
-                        shape.kind.name()
-                    ),
-                ));
-            }
-        }
-    }
     if let Some(shape) = l.grain_shape()
         && l.has_table("hydration")
     {
@@ -1083,20 +1074,6 @@ fn validate(l: &LoadedScene) -> Result<()> {
     }
     Ok(())
 }
-
-/// The stages that measure spheres only, with why a packing of convex grains cannot go through them yet:
-/// their measures of angular grains are not built (the equivalent-volume spheres would give numbers for
-/// the wrong bodies).
-const GRAIN_STAGES_NOT_BUILT: [(&str, &str); 2] = [
-    (
-        "configuration",
-        "nearest neighbours, g(r) and contacts are measured between spheres; the surface gaps between convex grains are not built",
-    ),
-    (
-        "export",
-        "the VCCTL images are voxelised spheres (packing.dump and packing.vtu of the pack stage already carry the grains' orientations and hulls)",
-    ),
-];
 
 /// Checks that `d` is a diameter in [`DIAMETER_RANGE_UM`], naming `key`.
 fn diameter(l: &LoadedScene, key: &str, d: f64) -> Result<()> {
@@ -1458,6 +1435,15 @@ mod tests {
              [mix]\nparticles = 10\nvolume_fraction = \"jammed\"\n",
         );
         assert_eq!(l.caption(), "quick — sizes 5, 10 µm, φ jammed, seed 7");
+        // Grains name their shape; kind = "sphere" is the spheres' caption.
+        let l = load(&format!(
+            "cement = \"PCA\"\n{mix}[shape]\nkind = \"cement\"\n"
+        ));
+        assert_eq!(l.caption(), "quick — PCA, w/c 0.40, shape cement, seed 7");
+        let l = load(&format!(
+            "cement = \"PCA\"\n{mix}[shape]\nkind = \"sphere\"\n"
+        ));
+        assert_eq!(l.caption(), "quick — PCA, w/c 0.40, seed 7");
         assert_eq!(caption("study", &[]), "study");
     }
 }
