@@ -27,6 +27,19 @@
 //! made of A's faces clipped by B's face planes and B's clipped by A's (Sutherland–Hodgman; a face of B
 //! in the plane of a face of A, same side out, is counted once); the
 //! volume outside is V(A) − V(A ∩ box). Triple overlaps are neglected, as for spheres.
+//!
+//! **The volume fraction in a box** ([`volume_fraction_in_box`]), the bulk φ of a packing measured in a
+//! central box away from its walls: Σ V(Pᵢ ∩ B) / V(B) over the particles Pᵢ, B the box. A grain whose
+//! bounding sphere lies inside B counts whole, one whose bounding sphere misses it not at all, any other
+//! its exact V(A ∩ B) above (B is a convex polyhedron). A sphere crossing the planes of one axis of B
+//! counts its spherical segment between them (exact); one crossing the planes of two or three axes (near
+//! an edge or a corner of B) counts ∫ A(z) dz, A(z) the exact area of its section disc inside B's
+//! rectangle, ∫ (min(y₁, s) − max(y₀, −s))⁺ dx with s = √(ρ² − x²), split where s meets y₀ or y₁, and
+//! ∫ s dx = ½ (x s + ρ² asin(x/ρ)). The z integral is Gauss–Legendre (24 nodes) on each piece between the
+//! heights where the disc's radius ρ(z) meets a side or a corner of the rectangle, after the substitution
+//! z = p + (q − p)(3τ² − 2τ³), which smooths the (z − p)^(3/2) behaviour of A at those heights; the tests
+//! check it against the octant, quadrant and half of a ball, and against eight boxes that tile one, to
+//! 10⁻¹⁰ of the ball's volume.
 
 use glamx::DVec3;
 use parry3d::math::Pose;
@@ -668,6 +681,142 @@ pub fn lens(r1: f64, r2: f64, d: f64) -> f64 {
         / (12.0 * d)
 }
 
+/// The volume fraction of the particles in the box `lo`–`hi` (µm), a bulk region away from the walls: the
+/// volume of every particle inside the box over the box's volume (see the module doc, "The volume fraction
+/// in a box"). Pair overlaps are not removed: they are within `max_overlap` in a valid packing.
+pub fn volume_fraction_in_box(packing: &Packing, lo: [f64; 3], hi: [f64; 3]) -> f64 {
+    let volume: f64 = (0..3).map(|k| hi[k] - lo[k]).product();
+    if volume <= 0.0 {
+        return 0.0;
+    }
+    // How a ball of centre c and radius r lies against the box: None if it misses it, else whether it
+    // crosses one of the box's planes.
+    let against = |c: [f64; 3], r: f64| {
+        if (0..3).any(|k| c[k] + r <= lo[k] || c[k] - r >= hi[k]) {
+            return None;
+        }
+        Some((0..3).any(|k| c[k] - r < lo[k] || c[k] + r > hi[k]))
+    };
+    let inside: f64 = match &packing.grains {
+        None => packing
+            .spheres
+            .iter()
+            .filter(|s| against(s.center, s.radius).is_some())
+            .map(|s| sphere_volume_in_box(s.center, s.radius, lo, hi))
+            .sum(),
+        Some(g) => {
+            let bodies = bodies(packing, g);
+            let bounds = bounding_spheres(packing, g);
+            packing
+                .spheres
+                .iter()
+                .zip(&bodies)
+                .zip(&bounds)
+                .map(|((s, b), bound)| match against(bound.center, bound.radius) {
+                    None => 0.0,
+                    Some(false) => s.volume(),
+                    Some(true) => {
+                        let origin = DVec3::from_array(s.center);
+                        intersection_volume(
+                            &Solid::of(b, s.center, origin),
+                            &Solid::cuboid(lo, hi, origin),
+                        )
+                    }
+                })
+                .sum()
+        }
+    };
+    inside / volume
+}
+
+/// Gauss–Legendre nodes per piece of the section-area integral of [`sphere_volume_in_box`].
+const BALL_NODES: usize = 24;
+
+/// The volume (µm³) of the ball of centre `c` and radius `r` inside the box `lo`–`hi`: the spherical
+/// segment of [`crate::geometry::interface::slab_volume`] when it crosses the planes of one axis at most,
+/// else ∫ A(u) du over the heights u along z, A the area of its section disc inside the box's rectangle
+/// ([`disc_area_in_rectangle`], exact), by Gauss–Legendre between the heights where the disc's radius
+/// meets the rectangle's sides or corners, on each piece after the substitution u = p + (q − p)(3τ² − 2τ³)
+/// that smooths the square-root behaviour at its ends (see the module doc).
+fn sphere_volume_in_box(c: [f64; 3], r: f64, lo: [f64; 3], hi: [f64; 3]) -> f64 {
+    let crossed: Vec<usize> = (0..3)
+        .filter(|&k| c[k] - r < lo[k] || c[k] + r > hi[k])
+        .collect();
+    match crossed[..] {
+        [] => return 4.0 / 3.0 * std::f64::consts::PI * r.powi(3),
+        [k] => return crate::geometry::interface::slab_volume(c[k], r, lo[k], hi[k]),
+        _ => {}
+    }
+    let (a, b) = ((lo[2] - c[2]).max(-r), (hi[2] - c[2]).min(r));
+    if b <= a {
+        return 0.0;
+    }
+    let dx = [lo[0] - c[0], hi[0] - c[0]];
+    let dy = [lo[1] - c[1], hi[1] - c[1]];
+    // The section radii at which the disc's topology against the rectangle changes.
+    let mut radii: Vec<f64> = dx.iter().chain(&dy).map(|d| d.abs()).collect();
+    for x in dx {
+        for y in dy {
+            radii.push(x.hypot(y));
+        }
+    }
+    let mut cuts = vec![a, b];
+    for rho in radii.into_iter().filter(|&rho| rho < r) {
+        let u = (r * r - rho * rho).sqrt();
+        cuts.extend([-u, u].into_iter().filter(|&u| a < u && u < b));
+    }
+    cuts.sort_by(f64::total_cmp);
+    let (nodes, weights) = crate::base::quadrature::gauss_legendre(BALL_NODES);
+    let area = |u: f64| {
+        let rho = (r * r - u * u).max(0.0).sqrt();
+        disc_area_in_rectangle(rho, dx, dy)
+    };
+    let mut v = 0.0;
+    for w in cuts.windows(2) {
+        let (p, q) = (w[0], w[1]);
+        for (x, wt) in nodes.iter().zip(&weights) {
+            let t = 0.5 * (x + 1.0);
+            let u = p + (q - p) * t * t * (3.0 - 2.0 * t);
+            v += 0.5 * wt * (q - p) * 6.0 * t * (1.0 - t) * area(u);
+        }
+    }
+    v
+}
+
+/// The exact area of the disc of radius `rho` centred at the origin inside the rectangle `x[0]`–`x[1]` ×
+/// `y[0]`–`y[1]`: ∫ (min(y₁, s) − max(y₀, −s))⁺ dx, s = √(ρ² − x²), split where s meets y₀ or y₁, each piece
+/// a sum of constants and of ∫ s dx = ½ (x s + ρ² asin(x/ρ)).
+fn disc_area_in_rectangle(rho: f64, x: [f64; 2], y: [f64; 2]) -> f64 {
+    let (a, b) = (x[0].max(-rho), x[1].min(rho));
+    if b <= a || y[1] <= y[0] || rho <= 0.0 {
+        return 0.0;
+    }
+    let s = |t: f64| (rho * rho - t * t).max(0.0).sqrt();
+    let primitive = |t: f64| 0.5 * (t * s(t) + rho * rho * (t / rho).clamp(-1.0, 1.0).asin());
+    let mut cuts = vec![a, b];
+    for h in y.into_iter().filter(|h| h.abs() < rho) {
+        let t = s(h);
+        cuts.extend([-t, t].into_iter().filter(|&t| a < t && t < b));
+    }
+    cuts.sort_by(f64::total_cmp);
+    let mut area = 0.0;
+    for w in cuts.windows(2) {
+        let (p, q) = (w[0], w[1]);
+        let sm = s(0.5 * (p + q));
+        // Within a piece the chord's top is the arc or y₁ throughout, its bottom the arc or y₀.
+        let (top_arc, bottom_arc) = (sm <= y[1], -sm >= y[0]);
+        let top = if top_arc { sm } else { y[1] };
+        let bottom = if bottom_arc { -sm } else { y[0] };
+        if top <= bottom {
+            continue;
+        }
+        let arcs = f64::from(u8::from(top_arc) + u8::from(bottom_arc));
+        let constant = if top_arc { 0.0 } else { y[1] } - if bottom_arc { 0.0 } else { y[0] };
+        area += arcs * (primitive(q) - primitive(p)) + constant * (q - p);
+    }
+    area
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -955,5 +1104,125 @@ mod tests {
         );
         let b = backbone(&p, 0.01, RATTLER_BELOW);
         assert_eq!((b.rattlers, b.coordination), (2, 0.0));
+    }
+
+    #[test]
+    fn disc_areas_in_rectangles_are_exact() {
+        use std::f64::consts::PI;
+        let rho: f64 = 2.0;
+        let disc = PI * rho * rho;
+        let close = |got: f64, want: f64| assert!((got - want).abs() < 1e-12, "{got} vs {want}");
+        close(disc_area_in_rectangle(rho, [-3.0, 5.0], [-2.5, 2.0]), disc);
+        close(disc_area_in_rectangle(rho, [0.0, 5.0], [-3.0, 3.0]), disc / 2.0);
+        close(disc_area_in_rectangle(rho, [0.0, 5.0], [0.0, 3.0]), disc / 4.0);
+        // A segment above y = h: ρ² acos(h/ρ) − h √(ρ² − h²).
+        let h: f64 = 0.7;
+        let segment = rho * rho * (h / rho).acos() - h * (rho * rho - h * h).sqrt();
+        close(disc_area_in_rectangle(rho, [-2.0, 2.0], [h, 9.0]), segment);
+        close(
+            disc_area_in_rectangle(rho, [-9.0, 9.0], [-9.0, -h]),
+            segment,
+        );
+        // A square of half-side a: inside the disc for a ≤ ρ/√2; for ρ/√2 < a < ρ, the disc less four
+        // segments.
+        close(disc_area_in_rectangle(rho, [-1.2, 1.2], [-1.2, 1.2]), 4.0 * 1.44);
+        let a: f64 = 1.6;
+        let cut = rho * rho * (a / rho).acos() - a * (rho * rho - a * a).sqrt();
+        close(
+            disc_area_in_rectangle(rho, [-a, a], [-a, a]),
+            disc - 4.0 * cut,
+        );
+        assert_eq!(disc_area_in_rectangle(rho, [2.5, 3.0], [-1.0, 1.0]), 0.0);
+    }
+
+    #[test]
+    fn the_volume_of_a_ball_in_a_box_is_exact() {
+        use std::f64::consts::PI;
+        let r = 1.5;
+        let ball = 4.0 / 3.0 * PI * r * r * r;
+        let close = |got: f64, want: f64| {
+            assert!((got - want).abs() < 1e-10 * ball, "{got} vs {want}")
+        };
+        let c = [2.0, 3.0, 4.0];
+        // Centred on a corner (three axes crossed: the quadrature), on an edge, on a face.
+        close(sphere_volume_in_box(c, r, c, [9.0; 3]), ball / 8.0);
+        close(
+            sphere_volume_in_box(c, r, [2.0, 3.0, -9.0], [9.0; 3]),
+            ball / 4.0,
+        );
+        close(
+            sphere_volume_in_box(c, r, [-9.0, 3.0, -9.0], [9.0; 3]),
+            ball / 2.0,
+        );
+        // On the plane x = 2 and cut by y = 3.4: half the ball less half the cap beyond y = 3.4.
+        let h: f64 = r - 0.4;
+        let cap = PI * h * h * (3.0 * r - h) / 3.0;
+        close(
+            sphere_volume_in_box(c, r, [2.0, -9.0, -9.0], [9.0, 3.4, 9.0]),
+            (ball - cap) / 2.0,
+        );
+        // The eight boxes about a point inside the ball, off every symmetry, tile it.
+        let m = [2.3, 2.1, 4.9];
+        let far = |k: usize, side: usize| if side == 0 { c[k] - 2.0 * r } else { c[k] + 2.0 * r };
+        let mut sum = 0.0;
+        for corner in 0..8 {
+            let (mut lo, mut hi) = ([0.0; 3], [0.0; 3]);
+            for k in 0..3 {
+                if corner >> k & 1 == 0 {
+                    (lo[k], hi[k]) = (far(k, 0), m[k]);
+                } else {
+                    (lo[k], hi[k]) = (m[k], far(k, 1));
+                }
+            }
+            let v = sphere_volume_in_box(c, r, lo, hi);
+            assert!(v > 0.0 && v < ball);
+            sum += v;
+        }
+        close(sum, ball);
+    }
+
+    #[test]
+    fn the_volume_fraction_in_a_box_counts_what_lies_inside() {
+        // A cube (half-edge e) half inside the box 5–15 µm (its centre on the face x = 5), one wholly
+        // inside, one outside, one tilted by θ about y with a corner poking p through the face x = 15:
+        // the prism of length 2e over the triangle p²/sin 2θ lies outside (see the wall test above).
+        let (_, e) = unit_cube();
+        let theta = 30f64.to_radians();
+        let q = [(theta / 2.0).cos(), 0.0, (theta / 2.0).sin(), 0.0];
+        let poke = 0.3;
+        let reach = e * (theta.cos() + theta.sin());
+        let p = cubes(
+            &[
+                [5.0, 10.0, 10.0],
+                [10.0, 10.0, 10.0],
+                [2.0, 2.0, 2.0],
+                [15.0 - reach + poke, 10.0, 8.0],
+            ],
+            &[1.0; 4],
+            &[IDENTITY, IDENTITY, IDENTITY, q],
+        );
+        let v = 8.0 * e * e * e;
+        let outside = 2.0 * e * poke * poke / (2.0 * theta).sin();
+        let want = (0.5 * v + v + v - outside) / 1000.0;
+        let got = volume_fraction_in_box(&p, [5.0; 3], [15.0; 3]);
+        assert!((got - want).abs() < 1e-14, "{got} vs {want}");
+        // Spheres: one on a corner of the box, one inside, one outside.
+        let spheres = Packing {
+            grains: None,
+            spheres: [[5.0, 5.0, 5.0], [10.0, 10.0, 10.0], [1.0, 10.0, 10.0]]
+                .iter()
+                .enumerate()
+                .map(|(i, &center)| Sphere {
+                    id: i as u64,
+                    center,
+                    radius: 1.0,
+                })
+                .collect(),
+            ..p
+        };
+        let ball = 4.0 / 3.0 * std::f64::consts::PI;
+        let got = volume_fraction_in_box(&spheres, [5.0; 3], [15.0; 3]);
+        assert!((got - 1.125 * ball / 1000.0).abs() < 1e-13, "{got}");
+        assert_eq!(volume_fraction_in_box(&spheres, [5.0; 3], [5.0; 3]), 0.0);
     }
 }

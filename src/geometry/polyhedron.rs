@@ -863,6 +863,10 @@ mod tests {
             })
             .sum::<f64>()
             * dh;
+        println!(
+            "Cavalieri: ∫A dh = {integral:.9}, V = {volume:.9}, relative error {:.1e}",
+            integral / volume - 1.0
+        );
         assert!(
             (integral / volume - 1.0).abs() < 1e-5,
             "∫A dh = {integral}, V = {volume}"
@@ -919,7 +923,7 @@ mod tests {
         // the bounding sphere, the misses dropped): E[A] = V/b̄ (unit cube: 2/3).
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let (_, body) = tilted_body();
-        for p in [unit_cube(), body] {
+        for (name, p) in [("unit cube", unit_cube()), ("hull of 40 ellipsoid points", body)] {
             let m = p.mass_properties();
             let centre = DVec3::from_array(m.centroid);
             let reach = p
@@ -943,6 +947,12 @@ mod tests {
             let mean = sum / hits as f64;
             let se = ((sum2 / hits as f64 - mean * mean) / hits as f64).sqrt();
             let want = m.volume / p.mean_caliper_diameter();
+            if name == "unit cube" {
+                assert!((want - 2.0 / 3.0).abs() < 1e-12, "{want}");
+            }
+            println!(
+                "{name}: mean section area {mean:.5} ± {se:.5} over {hits} random planes, V/b̄ = {want:.5}"
+            );
             assert!(
                 (mean - want).abs() < 4.0 * se,
                 "mean {mean} ± {se}, V/b̄ = {want}"
