@@ -37,7 +37,7 @@ fn main() {
         Ok(p) => p,
         Err(e) => {
             eprintln!("bulk_fraction: {e}");
-            std::process::exit(e.exit_code());
+            std::process::exit(e.exit_code().into());
         }
     };
     let d = packing.max_diameter();

@@ -234,3 +234,41 @@ fn a_grain_target_the_sphere_jamming_estimate_refuses_is_tried() {
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("jammed at φ"), "{}", stderr(&o));
 }
+
+#[test]
+fn a_hundred_ellipsoids_jam_denser_than_a_hundred_spheres() {
+    // The validation scenes (the guide, "Validation") at 100 particles: frictionless equal ellipsoids
+    // 1.25 : 1 : 0.8 jam denser than equal spheres by the same protocol (Donev et al. 2004: 0.735 against
+    // 0.64 in the bulk). In these small walled boxes, measured in a release build over seeds 1–3: spheres
+    // 0.521 ± 0.004, ellipsoids 0.590 ± 0.002 (the box's φ). Ellipsoids that could not turn, or a jam
+    // declared early, would lose the gap; the packing's own checks (every pair and wall within
+    // max_overlap by parry) must pass.
+    let dir = tempfile::tempdir().unwrap();
+    let jam = |shape: &str| {
+        let out = dir.path().join(shape);
+        let o = spacepack(&[
+            "-q",
+            "pack",
+            &scene(&format!("validation-jam-{shape}.toml")),
+            "--set",
+            "mix.particles=100",
+            "--set",
+            "seed=2",
+            "--out",
+            &out.display().to_string(),
+        ]);
+        assert!(o.status.success(), "{shape}: {}", stderr(&o));
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap())
+                .unwrap();
+        let pack = &m["results"]["pack"];
+        let worst = pack["diagnostics"]["max_overlap_rel"].as_f64().unwrap();
+        assert!(worst <= 0.01 + 1e-4, "{shape}: overlap {worst}");
+        pack["jamming"]["phi_j"].as_f64().unwrap()
+    };
+    let (spheres, ellipsoids) = (jam("spheres"), jam("ellipsoids"));
+    assert!(
+        ellipsoids > spheres + 0.03,
+        "ellipsoids φ_J {ellipsoids}, spheres {spheres}"
+    );
+}
