@@ -232,5 +232,10 @@ fn a_grain_target_the_sphere_jamming_estimate_refuses_is_tried() {
     assert!(stderr(&o).contains("mix.volume_fraction"), "{}", stderr(&o));
     let o = spacepack(&["-q", "pack", &grains.display().to_string(), "--out", &out]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
-    assert!(stderr(&o).contains("jammed at φ"), "{}", stderr(&o));
+    // Jammed before the target, or at it with the walls held (both name φ).
+    let e = stderr(&o);
+    assert!(
+        e.contains("jammed at φ") || e.contains("jammed at the target φ"),
+        "{e}"
+    );
 }

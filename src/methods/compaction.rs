@@ -1209,6 +1209,9 @@ fn compact_checkpointed(
         "step_profile": sim.profile.to_json(),
         "final": final_diag,
     });
+    if sim.shaped() {
+        manifest["spin_capped"] = json!(sim.spin_capped);
+    }
     if sim.attraction.is_some() {
         // The speed that agitates a sphere: the agitation at the top wall speed, else the initial speed.
         let wall_speed = match settings.shrink_rate {
@@ -1275,6 +1278,8 @@ fn start(
         dt,
         lock,
     )?;
+    // A compression is quasi-static: the grains' spin is capped (see `super::sim`, "Convex grains").
+    sim.spin_cap = sim.shaped();
     let mut friction_now = 0.0;
     for axis in 0..3 {
         for sign in [-1.0, 1.0] {

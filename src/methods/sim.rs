@@ -49,7 +49,15 @@
 //! principal inertia of the body frame (which is principal by construction), I = I₁·(2r)⁵·ρ with I₁ the
 //! inertia of the unit shape at density 1 and ρ = 1/V for uniform masses. The hulls are sharp, not rounded
 //! (rapier's round shapes leave the border out of their mass properties; none was needed here). The time-step
-//! rule bounds the fastest vertex, |v| + |ω|·R with R = 2r·max|v| the bounding radius. The overlap checks
+//! rule bounds the fastest vertex, |v| + |ω|·R with R = 2r·max|v| the bounding radius. In a compaction
+//! ([`Sim::spin_cap`], the fictitious dynamics of a quasi-static compression) each grain's spin is capped
+//! before the rule at |ω| ≤ [`SPIN_CAP_PER_STEP`]·r_min/(R·dt), dt the scene's: a vertex turns at most 0.2
+//! r_min per step, so the rotation alone never halves dt. Without the cap a few grains of R ≈ 10–20 r_min
+//! spun at 0.4–0.7 r_min per step under the compression's contacts and held dt at half the scene's for 40 %
+//! of the steps (10,000 PCA grains to w/c 0.4: 313 + 87 steps, 231 + 89 with the cap, as spheres take;
+//! the largest transient overlap 0.040 and 0.056 of the smaller equivalent radius, against the schedule's
+//! limit of 0.1). Only a grain that spins faster loses the excess, as rapier's own velocity caps act; the
+//! count of capped grain-steps goes to the manifest (`spin_capped`). The overlap checks
 //! during a run take rapier's tracked pairs and the contact depths its narrow phase computed for the step
 //! (the deepest point `dist` of each pair's contact manifolds); a pair whose manifold comes within the
 //! contact tolerance is measured exactly with parry's contact query at the positions of now (a manifold
@@ -84,6 +92,9 @@ pub const PREDICTION_DISTANCE: f64 = 0.3;
 pub const CHECK_EVERY: u64 = 10;
 /// Longest final relaxation, steps.
 pub const MAX_HOLD_STEPS: u64 = 5000;
+/// The spin cap of a compacted grain: its vertices turn at most this many r_min per step of the scene's dt
+/// (see the module doc, "Convex grains").
+pub const SPIN_CAP_PER_STEP: f64 = 0.2;
 /// Largest number of time-step halvings below the scene's dt (dt ≥ dt_max / 2⁴⁰).
 pub const MAX_DT_HALVINGS: u32 = 40;
 
@@ -369,6 +380,12 @@ pub(super) struct Sim {
     pub(super) shape_of: Vec<u32>,
     /// Body i's bounding radius 2r·max|v|, µm (empty: spheres).
     pub(super) reach: Vec<f64>,
+    /// Whether grains' spins are capped at [`SPIN_CAP_PER_STEP`] (a compaction of grains).
+    #[serde(default)]
+    pub(super) spin_cap: bool,
+    /// How many times a grain's spin was capped (grain-steps).
+    #[serde(default)]
+    pub(super) spin_capped: u64,
 }
 
 /// The indices of `spheres` in Z-order (Morton order) of their centres, 21 bits per axis over the centres'
@@ -545,6 +562,8 @@ impl Sim {
             shapes: grains.map_or(Vec::new(), |g| g.shapes.clone()),
             shape_of: Vec::new(),
             reach: Vec::new(),
+            spin_cap: false,
+            spin_capped: 0,
         };
         if cfg!(feature = "profile") {
             sim.world.physics_pipeline.counters.enable();
@@ -993,6 +1012,9 @@ impl Sim {
     /// towards `dt_max` while they move less than r_min/5. A method that moves its walls by a travel per
     /// step of dt calls it first, with the walls' speed set, so that the walls' travel follows the rule.
     pub(super) fn time_step_rule(&mut self, step: u64, dt_max: f64) -> Result<()> {
+        if self.spin_cap {
+            self.cap_spin(dt_max);
+        }
         let vmax = if self.shaped() {
             // The fastest vertex: |v| + |ω|·R.
             self.balls
@@ -1029,6 +1051,22 @@ impl Sim {
         }
         self.dt_min = self.dt_min.min(self.dt);
         Ok(())
+    }
+
+    /// Caps each grain's angular speed at [`SPIN_CAP_PER_STEP`]·r_min/(R·`dt_max`), R its bounding
+    /// radius, keeping the axis (see the module doc, "Convex grains"); counts the capped grains.
+    pub(super) fn cap_spin(&mut self, dt_max: f64) {
+        for (&h, &reach) in self.balls.iter().zip(&self.reach) {
+            let b = &mut self.world.bodies[h];
+            let w = b.angvel();
+            let cap = SPIN_CAP_PER_STEP * self.r_min / (reach * dt_max);
+            let speed = w.length() as f64;
+            // (A spin already at the cap, up to single precision, is not counted again.)
+            if speed > cap * (1.0 + 1e-6) {
+                b.set_angvel(w * (cap / speed) as f32, true);
+                self.spin_capped += 1;
+            }
+        }
     }
 
     /// What the time-step rule says when dt is [`MAX_DT_HALVINGS`] halvings below `dt_max` and the fastest
@@ -1582,6 +1620,49 @@ mod tests {
             }
             assert!((0..3).all(|k| (p.spheres[0].center[k] - one[0].center[k]).abs() < 1e-6));
         }
+    }
+
+    #[test]
+    fn a_grain_spinning_past_the_cap_keeps_its_axis_and_turns_its_vertices_the_cap_per_step() {
+        // A cube of R = 2r·(√3/2)(π/6)^(1/3) spinning about (1, 2, 2)/3 with its vertices at 1 r_min per
+        // step: capped to 0.2 r_min per step of the scene's dt, once; a slower spin is left alone.
+        let corners: Vec<[f64; 3]> = (0..8)
+            .map(|c| [c & 1, c >> 1 & 1, c >> 2 & 1].map(|x| x as f64))
+            .collect();
+        let cube = Polyhedron::hull(&corners).unwrap().normalised();
+        let grains = Grains {
+            shapes: vec![cube.clone()],
+            poses: vec![crate::geometry::packing::Pose {
+                shape: 0,
+                q: [1.0, 0.0, 0.0, 0.0],
+            }],
+        };
+        let one = [Sphere {
+            id: 0,
+            center: [0.0; 3],
+            radius: 3.0,
+        }];
+        let mut sim =
+            Sim::with_grains("test", &one, Some(&grains), &settings(None), DEFAULT_DT, true).unwrap();
+        let reach = 6.0 * crate::methods::grains::bounding_radius(&cube);
+        assert!((sim.reach[0] - reach).abs() < 1e-12);
+        let axis = Vector::new(1.0, 2.0, 2.0) / 3.0;
+        let h = sim.balls[0];
+        let turn_per_step = |sim: &Sim| {
+            sim.world.bodies[h].angvel().length() as f64 * reach * DEFAULT_DT / sim.r_min
+        };
+        let w = (sim.r_min / (reach * DEFAULT_DT)) as f32;
+        sim.world.bodies[h].set_angvel(axis * w, true);
+        sim.cap_spin(DEFAULT_DT);
+        assert!((turn_per_step(&sim) - SPIN_CAP_PER_STEP).abs() < 1e-6);
+        let now = sim.world.bodies[h].angvel().normalize();
+        assert!((now - axis).length() < 1e-6, "{now:?}");
+        sim.cap_spin(DEFAULT_DT);
+        assert_eq!(sim.spin_capped, 1);
+        sim.world.bodies[h].set_angvel(axis * (0.1 * w), true);
+        sim.cap_spin(DEFAULT_DT);
+        assert!((turn_per_step(&sim) - 0.1).abs() < 1e-6);
+        assert_eq!(sim.spin_capped, 1);
     }
 
     #[test]
