@@ -1642,8 +1642,15 @@ mod tests {
             center: [0.0; 3],
             radius: 3.0,
         }];
-        let mut sim =
-            Sim::with_grains("test", &one, Some(&grains), &settings(None), DEFAULT_DT, true).unwrap();
+        let mut sim = Sim::with_grains(
+            "test",
+            &one,
+            Some(&grains),
+            &settings(None),
+            DEFAULT_DT,
+            true,
+        )
+        .unwrap();
         let reach = 6.0 * crate::methods::grains::bounding_radius(&cube);
         assert!((sim.reach[0] - reach).abs() < 1e-12);
         let axis = Vector::new(1.0, 2.0, 2.0) / 3.0;
