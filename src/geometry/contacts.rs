@@ -756,17 +756,19 @@ pub fn volume_fraction_in_box(packing: &Packing, lo: [f64; 3], hi: [f64; 3]) -> 
                 .iter()
                 .zip(&bodies)
                 .zip(&bounds)
-                .map(|((s, b), bound)| match against(bound.center, bound.radius) {
-                    None => 0.0,
-                    Some(false) => s.volume(),
-                    Some(true) => {
-                        let origin = DVec3::from_array(s.center);
-                        intersection_volume(
-                            &Solid::of(b, s.center, origin),
-                            &Solid::cuboid(lo, hi, origin),
-                        )
-                    }
-                })
+                .map(
+                    |((s, b), bound)| match against(bound.center, bound.radius) {
+                        None => 0.0,
+                        Some(false) => s.volume(),
+                        Some(true) => {
+                            let origin = DVec3::from_array(s.center);
+                            intersection_volume(
+                                &Solid::of(b, s.center, origin),
+                                &Solid::cuboid(lo, hi, origin),
+                            )
+                        }
+                    },
+                )
                 .sum()
         }
     };
@@ -1157,8 +1159,14 @@ mod tests {
         let disc = PI * rho * rho;
         let close = |got: f64, want: f64| assert!((got - want).abs() < 1e-12, "{got} vs {want}");
         close(disc_area_in_rectangle(rho, [-3.0, 5.0], [-2.5, 2.0]), disc);
-        close(disc_area_in_rectangle(rho, [0.0, 5.0], [-3.0, 3.0]), disc / 2.0);
-        close(disc_area_in_rectangle(rho, [0.0, 5.0], [0.0, 3.0]), disc / 4.0);
+        close(
+            disc_area_in_rectangle(rho, [0.0, 5.0], [-3.0, 3.0]),
+            disc / 2.0,
+        );
+        close(
+            disc_area_in_rectangle(rho, [0.0, 5.0], [0.0, 3.0]),
+            disc / 4.0,
+        );
         // A segment above y = h: ρ² acos(h/ρ) − h √(ρ² − h²).
         let h: f64 = 0.7;
         let segment = rho * rho * (h / rho).acos() - h * (rho * rho - h * h).sqrt();
@@ -1169,7 +1177,10 @@ mod tests {
         );
         // A square of half-side a: inside the disc for a ≤ ρ/√2; for ρ/√2 < a < ρ, the disc less four
         // segments.
-        close(disc_area_in_rectangle(rho, [-1.2, 1.2], [-1.2, 1.2]), 4.0 * 1.44);
+        close(
+            disc_area_in_rectangle(rho, [-1.2, 1.2], [-1.2, 1.2]),
+            4.0 * 1.44,
+        );
         let a: f64 = 1.6;
         let cut = rho * rho * (a / rho).acos() - a * (rho * rho - a * a).sqrt();
         close(
@@ -1184,9 +1195,8 @@ mod tests {
         use std::f64::consts::PI;
         let r = 1.5;
         let ball = 4.0 / 3.0 * PI * r * r * r;
-        let close = |got: f64, want: f64| {
-            assert!((got - want).abs() < 1e-10 * ball, "{got} vs {want}")
-        };
+        let close =
+            |got: f64, want: f64| assert!((got - want).abs() < 1e-10 * ball, "{got} vs {want}");
         let c = [2.0, 3.0, 4.0];
         // Centred on a corner (three axes crossed: the quadrature), on an edge, on a face.
         close(sphere_volume_in_box(c, r, c, [9.0; 3]), ball / 8.0);
@@ -1207,7 +1217,13 @@ mod tests {
         );
         // The eight boxes about a point inside the ball, off every symmetry, tile it.
         let m = [2.3, 2.1, 4.9];
-        let far = |k: usize, side: usize| if side == 0 { c[k] - 2.0 * r } else { c[k] + 2.0 * r };
+        let far = |k: usize, side: usize| {
+            if side == 0 {
+                c[k] - 2.0 * r
+            } else {
+                c[k] + 2.0 * r
+            }
+        };
         let mut sum = 0.0;
         for corner in 0..8 {
             let (mut lo, mut hi) = ([0.0; 3], [0.0; 3]);

@@ -1167,7 +1167,10 @@ mod tests {
         // the bounding sphere, the misses dropped): E[A] = V/b̄ (unit cube: 2/3).
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let (_, body) = tilted_body();
-        for (name, p) in [("unit cube", unit_cube()), ("hull of 40 ellipsoid points", body)] {
+        for (name, p) in [
+            ("unit cube", unit_cube()),
+            ("hull of 40 ellipsoid points", body),
+        ] {
             let m = p.mass_properties();
             let centre = DVec3::from_array(m.centroid);
             let reach = p
