@@ -867,6 +867,7 @@ fn disc_area_in_rectangle(rho: f64, x: [f64; 2], y: [f64; 2]) -> f64 {
 mod tests {
     use super::*;
     use crate::geometry::packing::Sphere;
+    use crate::geometry::polyhedron::normalised_cube;
 
     fn two(d: f64, r1: f64, r2: f64) -> Packing {
         Packing {
@@ -951,22 +952,6 @@ mod tests {
         assert!((d.max_wall_penetration_rel - 0.5).abs() < 1e-12);
     }
 
-    /// The normalised cube (volume π/6: edge e = (π/6)^(1/3) diameters) and e.
-    fn unit_cube() -> (crate::geometry::polyhedron::Polyhedron, f64) {
-        let mut points = Vec::new();
-        for x in [-1.0, 1.0] {
-            for y in [-1.0, 1.0] {
-                for z in [-1.0, 1.0] {
-                    points.push([x, y, z]);
-                }
-            }
-        }
-        let cube = crate::geometry::polyhedron::Polyhedron::hull(&points)
-            .unwrap()
-            .normalised();
-        (cube, (std::f64::consts::PI / 6.0).cbrt())
-    }
-
     /// Cubes (one shape) at `centres` with radii `radii` and orientations `qs`, in the box 0–20 µm.
     fn cubes(centres: &[[f64; 3]], radii: &[f64], qs: &[[f64; 4]]) -> Packing {
         use crate::geometry::packing::{Grains, Pose};
@@ -984,7 +969,7 @@ mod tests {
                 })
                 .collect(),
             grains: Some(Grains {
-                shapes: vec![unit_cube().0],
+                shapes: vec![normalised_cube().0],
                 poses: qs.iter().map(|&q| Pose { shape: 0, q }).collect(),
             }),
         }
@@ -997,7 +982,7 @@ mod tests {
         // Cube A (r = 1: half-edge e µm) and cube B (r = 0.5: half-edge e/2), faces parallel, centres
         // 1.5 e − δ apart along x: the penetration depth is δ, reported relative to the smaller r = 0.5.
         // B is turned 90° about x (a cube's symmetry) to exercise the rotation.
-        let (_, e) = unit_cube();
+        let (_, e) = normalised_cube();
         let h = std::f64::consts::FRAC_1_SQRT_2;
         for delta in [0.002, 0.03, 0.2] {
             let p = cubes(
@@ -1031,7 +1016,7 @@ mod tests {
         // the penetration is δ, and the common volume a prism of length 2e (both cubes span z ± e, so
         // their top and bottom faces lie in one plane) over the right isosceles triangle of height δ,
         // area δ²: 2e δ².
-        let (_, e) = unit_cube();
+        let (_, e) = normalised_cube();
         let (c, s) = (
             std::f64::consts::FRAC_PI_8.cos(),
             std::f64::consts::FRAC_PI_8.sin(),
@@ -1065,7 +1050,7 @@ mod tests {
     fn a_tilted_cube_reaches_a_wall_with_its_corner() {
         // A cube of half-edge e (r = 1) turned by θ about y: its corners reach e (cos θ + sin θ) along x
         // from the centre. With the centre that much less p from the wall x = 0, the corner pokes p out.
-        let (_, e) = unit_cube();
+        let (_, e) = normalised_cube();
         let theta = 30f64.to_radians();
         let q = [(theta / 2.0).cos(), 0.0, (theta / 2.0).sin(), 0.0];
         let reach = e * (theta.cos() + theta.sin());
@@ -1094,7 +1079,7 @@ mod tests {
     fn cubes_whose_bounding_spheres_overlap_but_not_the_cubes() {
         // Two cubes of half-edge e, faces parallel, gap g: their bounding spheres (radius e√3) overlap
         // deeply. No penetration; a contact only when the gap is within 0.01 of the radius.
-        let (_, e) = unit_cube();
+        let (_, e) = normalised_cube();
         for (gap, contacts) in [(0.05, 0), (0.005, 1)] {
             let p = cubes(
                 &[[10.0, 10.0, 10.0], [10.0 + 2.0 * e + gap, 10.3, 9.8]],
@@ -1127,7 +1112,7 @@ mod tests {
         // walls y = 0 and z = 0, with a face gap g. At g = 0.005 (within 0.01 r) they touch: A has 4
         // contacts, B 3; at g = 0.05 they do not (their equivalent spheres, r = 1 > e, would still
         // overlap): A has 3, B 2.
-        let (_, e) = unit_cube();
+        let (_, e) = normalised_cube();
         let h = std::f64::consts::FRAC_1_SQRT_2;
         for (gap, coordination) in [(0.005, 3.5), (0.05, 2.5)] {
             let p = cubes(
@@ -1246,7 +1231,7 @@ mod tests {
         // A cube (half-edge e) half inside the box 5–15 µm (its centre on the face x = 5), one wholly
         // inside, one outside, one tilted by θ about y with a corner poking p through the face x = 15:
         // the prism of length 2e over the triangle p²/sin 2θ lies outside (see the wall test above).
-        let (_, e) = unit_cube();
+        let (_, e) = normalised_cube();
         let theta = 30f64.to_radians();
         let q = [(theta / 2.0).cos(), 0.0, (theta / 2.0).sin(), 0.0];
         let poke = 0.3;

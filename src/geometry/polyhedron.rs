@@ -728,6 +728,22 @@ impl Polyhedron {
     }
 }
 
+/// The cube normalised to the body frame (volume π/6) and its half-edge per unit equivalent radius,
+/// e = (π/6)^(1/3) (a cube of equivalent radius r has half-edge e·r): a test body with exact answers.
+#[cfg(test)]
+pub fn normalised_cube() -> (Polyhedron, f64) {
+    let mut points = Vec::new();
+    for x in [-1.0, 1.0] {
+        for y in [-1.0, 1.0] {
+            for z in [-1.0, 1.0] {
+                points.push([x, y, z]);
+            }
+        }
+    }
+    let cube = Polyhedron::hull(&points).unwrap().normalised();
+    (cube, (std::f64::consts::PI / 6.0).cbrt())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1286,6 +1286,7 @@ fn write_orientation_profile(
 mod tests {
     use super::*;
     use crate::geometry::packing::Sphere;
+    use crate::geometry::polyhedron::normalised_cube;
     use rand::{RngExt, SeedableRng};
 
     fn lattice(cells: usize, a: f64, r: f64) -> Packing {
@@ -1550,23 +1551,6 @@ mod tests {
         assert!((f.volume[1] - 1.0).abs() < 1e-12);
     }
 
-    /// The normalised cube (volume π/6) and its edge e = (π/6)^(1/3): a cube of radius r has half-edge
-    /// e·r.
-    fn unit_cube() -> (crate::geometry::polyhedron::Polyhedron, f64) {
-        let mut points = Vec::new();
-        for x in [-1.0, 1.0] {
-            for y in [-1.0, 1.0] {
-                for z in [-1.0, 1.0] {
-                    points.push([x, y, z]);
-                }
-            }
-        }
-        let cube = crate::geometry::polyhedron::Polyhedron::hull(&points)
-            .unwrap()
-            .normalised();
-        (cube, (std::f64::consts::PI / 6.0).cbrt())
-    }
-
     /// Grains of the shapes `shapes` in the box 0–`l` µm: (centre, radius, shape, quaternion) each.
     fn grains(
         l: f64,
@@ -1612,7 +1596,7 @@ mod tests {
         // Cube A (r = 1: half-edge e) and cube B (r = 0.5: half-edge e/2), faces parallel, centres
         // 1.5 e + g apart along x, B offset sideways within A's face: the gap is g exactly. Their
         // equivalent spheres (radii 1 and 0.5) would overlap by 1.5 (1 − e) − g.
-        let (cube, e) = unit_cube();
+        let (cube, e) = normalised_cube();
         for g in [0.0, 0.01, 0.3, 2.0] {
             let p = grains(
                 20.0,
@@ -1637,7 +1621,7 @@ mod tests {
     fn a_cube_vertex_towards_a_face_has_the_vertex_gap_or_depth() {
         // Cube B (r = 1) turned so that its body diagonal points at cube A's face x = 10 + e: its vertex,
         // √3 e from its centre, is the nearest point, so the gap is D − e − √3 e; pressed in by δ it is −δ.
-        let (cube, e) = unit_cube();
+        let (cube, e) = normalised_cube();
         let q = turning([-1.0, -1.0, -1.0], [-1.0, 0.0, 0.0]);
         for g in [0.2, 0.004, -0.01] {
             let d = e + 3f64.sqrt() * e + g;
@@ -1667,7 +1651,7 @@ mod tests {
         // A at the centre; B beside it along +x, face to face with a gap of 0.3; C along −x turned 45°
         // about z, its edge (√2 e from its centre) 0.1 from A's face. C's centre is farther than B's
         // (2.05 against 1.91 µm), its surface nearer.
-        let (cube, e) = unit_cube();
+        let (cube, e) = normalised_cube();
         let h = (
             std::f64::consts::FRAC_PI_8.cos(),
             std::f64::consts::FRAC_PI_8.sin(),
@@ -1697,7 +1681,7 @@ mod tests {
     fn touching_grains_are_contacts_up_to_the_tolerance_edge() {
         // Cubes of r = 1 and 0.5 face to face: a contact while the gap is within 0.01 · 0.5 = 0.005 µm
         // (face on face included), none just beyond; B, C, A in a chain form one floc.
-        let (cube, e) = unit_cube();
+        let (cube, e) = normalised_cube();
         for (g, touching) in [
             (0.0, true),
             (0.004995, true),
@@ -1727,7 +1711,7 @@ mod tests {
         // (the spheres' shell 4π (h + r_i + r_j)² would put it ~20 % off: a cube of unit equivalent
         // diameter has 1.24 times the sphere's surface).
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        let (cube, _) = unit_cube();
+        let (cube, _) = normalised_cube();
         let mut points = Vec::new();
         for x in [-2.0, 2.0] {
             for y in [-1.5, 1.5] {
@@ -1776,7 +1760,7 @@ mod tests {
 
     #[test]
     fn the_orientation_profile_of_known_orientations() {
-        let (cube, e) = unit_cube();
+        let (cube, e) = normalised_cube();
         let walls_x = |p: &Packing| Walls::of(p, 0);
         // Shortest axes (body z) along x, the wall normal: P2 = 1; in the y–z plane: −1/2.
         let along = turning([0.0, 0.0, 1.0], [1.0, 0.0, 0.0]);
@@ -1828,7 +1812,7 @@ mod tests {
         // n uniformly random orientations: the mean P2 is 0 with standard error 1/√(5n); the file has
         // the stage's bins (2 µm out to half the 20 µm box: 5 rows) and the manifest's summary its
         // standard error.
-        let (cube, _) = unit_cube();
+        let (cube, _) = normalised_cube();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
         let n = 4000;
         let list: Vec<_> = (0..n)
