@@ -485,6 +485,20 @@ fn clip_below(points: &[DVec3], d: &[f64]) -> Vec<DVec3> {
     out
 }
 
+/// The faces of a polyhedron (`vertices`, `faces`) with a non-zero area: each face's points, its area
+/// vector (the outward normal times the area, [`area_vector`]) and that area.
+fn faces_with_area<'a>(
+    vertices: &'a [[f64; 3]],
+    faces: &'a [Vec<u32>],
+) -> impl Iterator<Item = (Vec<DVec3>, DVec3, f64)> + 'a {
+    faces.iter().filter_map(move |face| {
+        let pts: Vec<DVec3> = face.iter().map(|&i| v(vertices[i as usize])).collect();
+        let whole = area_vector(&pts);
+        let len = whole.length();
+        (len > 0.0).then_some((pts, whole, len))
+    })
+}
+
 /// The polygon's area vector ½ Σ pₖ × pₖ₊₁ (its area times its unit normal).
 fn area_vector(points: &[DVec3]) -> DVec3 {
     let mut a = DVec3::ZERO;
@@ -549,13 +563,7 @@ pub fn slab_surface(
         return 0.0;
     }
     let mut area = 0.0;
-    for face in faces {
-        let pts: Vec<DVec3> = face.iter().map(|&i| v(vertices[i as usize])).collect();
-        let whole = area_vector(&pts);
-        let len = whole.length();
-        if len == 0.0 {
-            continue;
-        }
+    for (pts, whole, len) in faces_with_area(vertices, faces) {
         if whole.dot(n).abs() >= len * (1.0 - 1e-12) {
             let c = pts.iter().map(|p| n.dot(*p)).sum::<f64>() / pts.len() as f64;
             if lo <= c && c < hi {
@@ -620,13 +628,7 @@ pub fn box_volume_surface(
         return (0.0, 0.0);
     }
     let (mut volume, mut surface) = (0.0, 0.0);
-    for face in faces {
-        let pts: Vec<DVec3> = face.iter().map(|&i| v(vertices[i as usize])).collect();
-        let whole = area_vector(&pts);
-        let len = whole.length();
-        if len == 0.0 {
-            continue;
-        }
+    for (pts, whole, len) in faces_with_area(vertices, faces) {
         let n = whole / len;
         let clipped = clip_to_box(pts.clone(), lo, hi, None);
         if !clipped.is_empty() {
@@ -667,13 +669,11 @@ pub fn box_volume_surface(
 /// The planes of the faces of a convex polyhedron (`vertices` in world coordinates and its `faces`): for
 /// each face its outward unit normal n and offset c, the body being {x : n·x ≤ c for every face}.
 pub fn face_planes(vertices: &[[f64; 3]], faces: &[Vec<u32>]) -> Vec<([f64; 3], f64)> {
-    faces
-        .iter()
-        .filter_map(|face| {
-            let pts: Vec<DVec3> = face.iter().map(|&i| v(vertices[i as usize])).collect();
-            let n = area_vector(&pts).normalize_or_zero();
+    faces_with_area(vertices, faces)
+        .map(|(pts, whole, len)| {
+            let n = whole / len;
             let centre = pts.iter().fold(DVec3::ZERO, |a, &p| a + p) / pts.len() as f64;
-            (n != DVec3::ZERO).then(|| (n.to_array(), n.dot(centre)))
+            (n.to_array(), n.dot(centre))
         })
         .collect()
 }
