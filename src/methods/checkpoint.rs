@@ -49,8 +49,10 @@ pub const FILE: &str = "checkpoint.bin";
 /// The first bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"SPKCKPT\0";
 /// The version of the layout and of the state's fields; a checkpoint of another version is refused.
-/// (2: the simulation holds the shapes of convex grains.)
-pub const FORMAT_VERSION: u32 = 2;
+/// postcard has no field names, so any field added to the state needs a new version: a checkpoint of
+/// version 2 (before the spin cap of compacted grains) does not decode with version 3's fields.
+/// (2: the simulation holds the shapes of convex grains; 3: and the spin cap of a compaction of grains.)
+pub const FORMAT_VERSION: u32 = 3;
 /// Runs the budget estimates above this many seconds get wall-time checkpoints by default.
 pub const LONG_RUN_S: f64 = 600.0;
 /// The wall time between two default checkpoints, s.
