@@ -5,8 +5,18 @@
 //! hydration stage; the packing time (seconds) only for `compaction`, whose cost grows faster than N.
 //! The coefficients were measured on this project's 2-core machine (peak resident memory, `VmHWM`, against
 //! N: RSA of equal spheres at 50,000 and 200,000, the PCA size sample at 1 and 4 million, compaction of
-//! the PCA cement at 10⁵ and 10⁶; wall time of the compaction at 10⁴, 10⁵ and 10⁶): within 20 % for the
-//! default compaction from 10⁴ to 10⁶, they catch absurd runs (50 million particles) and size a job. A packing read from a file is not estimated: its size is the file's.
+//! the PCA cement at 10⁵ and 10⁶; wall time of the compaction at 10⁴, 10⁵ and 10⁶ under either schedule,
+//! serial and with the `parallel` build; convex grains at 10⁴): within 20 % of those runs, they catch
+//! absurd runs (50 million particles), size a job and decide the default checkpoints. The machine itself
+//! drifts: the same 10⁴ compaction took 5.3–6.4 s on 2026-12-15 and 8.5–14.2 s on 2026-12-22. A packing
+//! read from a file is not estimated: its size is the file's.
+//!
+//! **Time model** (release build, PCA to w/c 0.3, an idle 2-core machine): the serial compaction takes
+//! T = T₀ (N/10⁴)^e, with T₀ = 6.4 s, e = 1.36 under the default schedule (the steps grow as N^0.27,
+//! their cost as N^1.10) and T₀ = 7.7 s, e = 1.20 under `shrink_rate = "adaptive-strain"` (the steps stay
+//! near 350; a step costs more, the compression reaching the dense, contact-rich states sooner). Convex
+//! grains take [`GRAIN_FACTOR`] times as long. A `parallel` build on two or more threads divides T by
+//! its measured speed-up ([`parallel_speedup`]).
 
 use crate::base::error::Result;
 use crate::geometry::packing::Sphere;
@@ -31,13 +41,21 @@ const BYTES_PER_PARTICLE_DYNAMIC: f64 = 6_640.0;
 /// Bytes per voxel of the hydration stage's finest grid: one for its phase, one for the labels, up to four
 /// for the labelling stack.
 const BYTES_PER_VOXEL: f64 = 6.0;
-/// Compaction wall time at 10,000 PCA particles, release build, 2 cores, and the exponent of its growth
-/// with N: 6.4 s at 10⁴, 158 s at 10⁵ and 3,364 s at 10⁶ (the default schedule to w/c 0.3, an idle
-/// machine), a growth as N^1.36 (the steps as N^0.27, their cost as N^1.10); the fit is within 8 % of
-/// all three. `shrink_rate = "adaptive-strain"`, whose steps do not grow as fast, takes less (a third
-/// less at 10⁵): the estimate errs on the long side for it.
+/// Compaction wall time at 10,000 PCA particles, serial release build, 2 cores, and the exponent of its
+/// growth with N, under the default schedule: 6.4 s at 10⁴, 158 s at 10⁵ and 3,364 s at 10⁶ (to w/c 0.3,
+/// an idle machine), a growth as N^1.36 (the steps as N^0.27, their cost as N^1.10); the fit is within
+/// 8 % of all three.
 const COMPACTION_S_AT_10K: f64 = 6.4;
 const COMPACTION_EXPONENT: f64 = 1.36;
+/// The same under `shrink_rate = "adaptive-strain"`: 7.7 s at 10⁴ (350 steps of 1.13 × the default's
+/// cost, against 330), 104 s at 10⁵ (34 % less than the default's 158 s, measured side by side) and
+/// 1,890 s at 10⁶ (the `parallel` build's 1,241 s times its speed-up of 1.52 measured at that N), a growth
+/// as N^1.20 (within 15 % of the three).
+const STRAIN_S_AT_10K: f64 = 7.7;
+const STRAIN_EXPONENT: f64 = 1.20;
+/// How much longer convex grains take than spheres of the same sizes: `scenes/shape-speed.toml` (10⁴ PCA
+/// particles to w/c 0.4, the default `"cement"` grains), 37.6–39.1 s against 7.8 s of CPU, serial.
+pub const GRAIN_FACTOR: f64 = 4.9;
 /// Runs estimated to take longer than this are refused without `--force`, seconds (two days).
 const MAX_TIME_S: f64 = 2.0 * 86_400.0;
 /// Diameters sampled to estimate the box volume (the sample is deterministic; its mean volume converges).
@@ -102,14 +120,51 @@ pub fn estimate(l: &LoadedScene, only: Option<&[&str]>) -> Result<Option<Estimat
             voxel_bytes = volume / v.powi(3) * BYTES_PER_VOXEL;
         }
     }
+    let strain = params.get("shrink_rate").and_then(toml::Value::as_str) == Some("adaptive-strain");
+    let threads = if cfg!(feature = "parallel") {
+        rayon::current_num_threads()
+    } else {
+        1
+    };
     let pack_time_s = (method.name() == "compaction")
-        .then(|| COMPACTION_S_AT_10K * (n as f64 / 1e4).powf(COMPACTION_EXPONENT));
+        .then(|| compaction_time_s(n, strain, l.grain_shape().is_some(), threads));
     Ok(Some(Estimate {
         particles: n,
         memory_mib: BASE_MIB + (bytes + voxel_bytes) / (1024.0 * 1024.0),
         voxel_mib: voxel_bytes / (1024.0 * 1024.0),
         pack_time_s,
     }))
+}
+
+/// The estimated wall time of a compaction of `n` particles (s; see the module documentation): under the
+/// strain schedule or the default one, of convex grains or spheres, by rapier on `threads` threads (1:
+/// the serial build).
+pub fn compaction_time_s(n: usize, strain: bool, grains: bool, threads: usize) -> f64 {
+    let x = n as f64 / 1e4;
+    let serial = if strain {
+        STRAIN_S_AT_10K * x.powf(STRAIN_EXPONENT)
+    } else {
+        COMPACTION_S_AT_10K * x.powf(COMPACTION_EXPONENT)
+    };
+    let serial = if grains { serial * GRAIN_FACTOR } else { serial };
+    if threads >= 2 {
+        serial / parallel_speedup(n, grains)
+    } else {
+        serial
+    }
+}
+
+/// The speed-up of the `parallel` build on the 2-core machine (both threads; the same bytes as serial),
+/// measured 2026-12-22 with the runs side by side: 0.98–1.43 (mean 1.15) for 10⁴ spheres, 1.35–1.57
+/// (1.45) at 40,000 (the default and the strain schedule, two runs each), 1.52 at 10⁶ (steps 202–218
+/// from one checkpoint), 1.47–1.59 for 10⁴ convex grains, whose narrow phase (two thirds of a step)
+/// parallelises. Spheres: 1.15 up to 10⁴, 1.5 from 40,000, linear in log N between.
+pub fn parallel_speedup(n: usize, grains: bool) -> f64 {
+    if grains {
+        return 1.5;
+    }
+    let t = ((n as f64 / 1e4).log10() / 4f64.log10()).clamp(0.0, 1.0);
+    1.15 + t * (1.5 - 1.15)
 }
 
 /// Memory this machine has available now, MiB (Linux `MemAvailable`; None elsewhere).
@@ -237,7 +292,10 @@ mod tests {
                 "mix.water_cement=0.3",
             ]);
             let e = estimate(&l, Some(&["pack"])).unwrap().unwrap();
-            let t = e.pack_time_s.unwrap();
+            let t = compaction_time_s(n, false, false, 1);
+            if !cfg!(feature = "parallel") {
+                assert_eq!(e.pack_time_s, Some(t));
+            }
             assert!(
                 (t / seconds - 1.0).abs() < 0.2,
                 "{n}: {t} s against {seconds} s"
@@ -261,5 +319,41 @@ mod tests {
             "{} MiB",
             e.memory_mib
         );
+    }
+
+    #[test]
+    fn the_strain_schedule_the_parallel_build_and_grains_are_estimated_within_20_percent() {
+        // (particles, strain schedule, grains, threads, measured wall time s): the strain schedule
+        // serial at 10⁴ and 10⁵ (the module's T₀ and the default's 158 s less 34 %), the parallel build
+        // at 10⁶ (1,241 s, 2026-12-22, the same bytes as the serial run), convex grains serial
+        // (37.6–39.1 s CPU) and parallel (25.2 and 29.1 s).
+        let measured = [
+            (10_000, true, false, 1, 7.7),
+            (100_000, true, false, 1, 104.0),
+            (1_000_000, true, false, 2, 1241.0),
+            (10_000, true, true, 1, 38.2),
+            (10_000, true, true, 2, 27.2),
+        ];
+        for (n, strain, grains, threads, seconds) in measured {
+            let t = compaction_time_s(n, strain, grains, threads);
+            assert!(
+                (t / seconds - 1.0).abs() < 0.2,
+                "{n} (strain {strain}, grains {grains}, {threads} threads): {t} s against {seconds} s"
+            );
+        }
+        // At 40,000 spheres the parallel build took 53.0 and 66.7 s against the serial 83.4 and 94.3 s
+        // (side by side on a slow day: the ratio is what carries over).
+        let ratio = compaction_time_s(40_000, false, false, 1) / compaction_time_s(40_000, false, false, 2);
+        assert!((1.35..=1.57).contains(&ratio), "{ratio}");
+        // The scene key picks the model: a million under the strain schedule is estimated at a third of
+        // the default's time.
+        let l = with(&[
+            "pack.method=compaction",
+            "mix.particles=1000000",
+            "pack.shrink_rate=\"adaptive-strain\"",
+        ]);
+        let e = estimate(&l, Some(&["pack"])).unwrap().unwrap();
+        let default = compaction_time_s(1_000_000, false, false, 1);
+        assert!(e.pack_time_s.unwrap() < 0.6 * default, "{e:?}");
     }
 }
