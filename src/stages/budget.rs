@@ -146,7 +146,11 @@ pub fn compaction_time_s(n: usize, strain: bool, grains: bool, threads: usize) -
     } else {
         COMPACTION_S_AT_10K * x.powf(COMPACTION_EXPONENT)
     };
-    let serial = if grains { serial * GRAIN_FACTOR } else { serial };
+    let serial = if grains {
+        serial * GRAIN_FACTOR
+    } else {
+        serial
+    };
     if threads >= 2 {
         serial / parallel_speedup(n, grains)
     } else {
@@ -343,7 +347,8 @@ mod tests {
         }
         // At 40,000 spheres the parallel build took 53.0 and 66.7 s against the serial 83.4 and 94.3 s
         // (side by side on a slow day: the ratio is what carries over).
-        let ratio = compaction_time_s(40_000, false, false, 1) / compaction_time_s(40_000, false, false, 2);
+        let ratio =
+            compaction_time_s(40_000, false, false, 1) / compaction_time_s(40_000, false, false, 2);
         assert!((1.35..=1.57).contains(&ratio), "{ratio}");
         // The scene key picks the model: a million under the strain schedule is estimated at a third of
         // the default's time.
