@@ -878,7 +878,7 @@ fn compact_checkpointed(
     let nominal = nominal.ceil() as u64;
     let max_compress_steps = nominal.saturating_mul(20).saturating_add(10_000);
     let progress = Progress::new("compaction", nominal + 100);
-    progress.set(step);
+    progress.start_at(step);
     let offset = [h_target; 3];
     let final_diag = loop {
         // The end of step `step`: the state a checkpoint holds.
