@@ -182,6 +182,10 @@ pub enum ShrinkSchedule {
 /// travel a(φ) r_min of the 10⁴-particle PCA box (half-edge 66–114 µm, r_min 0.95 µm) within a factor
 /// of 1.4 either way.
 pub const STRAIN_PER_RATE: f64 = 0.01;
+/// The size ratio d_max/d_min up to which the strain schedule's step count does not depend on it, and the
+/// exponent of its growth beyond, for the progress bar's estimate (measured: see [`compact_checkpointed`]).
+const STRAIN_STEPS_SIZE_RATIO: f64 = 26.0;
+const STRAIN_STEPS_EXPONENT: f64 = 0.72;
 
 impl ShrinkRate {
     /// Whether it is one of the adaptive schedules (with the overlap feedback and the jam detection).
@@ -869,7 +873,14 @@ fn compact_checkpointed(
     let mut nominal = if per_step > 0.0 {
         (h0 - h_target) / (per_step * r_min)
     } else {
+        // The strain schedule's steps grow with the size range, where the time-step rule halves dt to
+        // keep the fastest sphere under r_min/2 a step: 268–288 compression steps for 1.9–50 µm
+        // (d_max/d_min 26, 10⁴–10⁶ PCA particles), 648 and 787 for 1–100 µm (100, 820,000 particles,
+        // dt halved five times), so the count grows as (d_max/d_min / 26)^0.72 beyond 26.
+        let r_max = sim.radii.iter().copied().fold(0.0, f64::max);
+        let range = (r_max / r_min / STRAIN_STEPS_SIZE_RATIO).max(1.0);
         (h0 / h_target).ln() / (0.2 * STRAIN_PER_RATE * dt / DEFAULT_DT)
+            * range.powf(STRAIN_STEPS_EXPONENT)
     };
     if mu_compression > 0.0 || to_jam {
         nominal =
