@@ -886,6 +886,19 @@ mod tests {
         ));
     }
 
+    /// The vertices of `c` (the unit cube [0, 1]³) turned 45° about the z axis through its centre, centred
+    /// on the z axis, and shifted by `dz` along it.
+    fn turned_about_z(c: &Polyhedron, dz: f64) -> Vec<[f64; 3]> {
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        c.vertices
+            .iter()
+            .map(|p| {
+                let (x, y) = (p[0] - 0.5, p[1] - 0.5);
+                [h * (x - y), h * (x + y), p[2] + dz]
+            })
+            .collect()
+    }
+
     fn unit_cube() -> Polyhedron {
         Polyhedron::hull(&cube(1.0)).unwrap()
     }
@@ -1087,15 +1100,7 @@ mod tests {
         assert!((above - 3.0).abs() < 1e-12, "{above}");
         // The cube turned 45° about z, centred at the origin: the window y ≥ 0 holds half of it, and half of
         // its surface.
-        let h = std::f64::consts::FRAC_1_SQRT_2;
-        let turned: Vec<[f64; 3]> = c
-            .vertices
-            .iter()
-            .map(|p| {
-                let (x, y) = (p[0] - 0.5, p[1] - 0.5);
-                [h * (x - y), h * (x + y), p[2] - 0.5]
-            })
-            .collect();
+        let turned = turned_about_z(&c, -0.5);
         let (vol, surf) =
             box_volume_surface(&turned, &c.faces, [-1.0, 0.0, -1.0], [1.0, 1.0, 1.0], 2);
         assert!(
@@ -1136,14 +1141,7 @@ mod tests {
         assert_eq!(axis_chord(&planes, [0.0, 1.5, 0.25], 0), None);
         // The cube turned 45° about z: along x through its centre, the diagonal √2 of the square.
         let h = std::f64::consts::FRAC_1_SQRT_2;
-        let turned: Vec<[f64; 3]> = c
-            .vertices
-            .iter()
-            .map(|p| {
-                let (x, y) = (p[0] - 0.5, p[1] - 0.5);
-                [h * (x - y), h * (x + y), p[2]]
-            })
-            .collect();
+        let turned = turned_about_z(&c, 0.0);
         let (a, b) = axis_chord(&face_planes(&turned, &c.faces), [0.0, 0.0, 0.5], 0).unwrap();
         assert!((a + h).abs() < 1e-12 && (b - h).abs() < 1e-12, "{a} {b}");
         // Off the centre by s: 2(h − s).
