@@ -87,6 +87,15 @@
 //! which no compaction reaches; the error names `mix.water_cement` or `mix.volume_fraction`. Every run
 //! records the prediction as `jamming_estimate` (φ, method, w/c, refuse_above) in the manifest.
 //!
+//! **The hold.** With the walls at the target the packing is held until K·dt²/r_min² ≤
+//! `relax_kinetic_energy` and every overlap is within `max_overlap` (checked every [`CHECK_EVERY`] steps),
+//! by default while the compression's motion damps out at `linear_damping` (K × e^(−2c·dt) a step: 72–93
+//! steps for PCA at w/c 0.3). `hold_from_rest = true` sets every particle at rest ([`Sim::quench`]) when
+//! the walls stop and at every check of the hold after, so the hold waits only for the solver to relax the
+//! overlaps (2–3 steps for PCA at w/c 0.3): φ, the V_V and λ⁻³ profiles are unchanged within a twentieth of
+//! the scatter between replicates, and 3.4 × as many pairs end within the contact tolerance (the guide,
+//! "The hold", measured at 10⁵).
+//!
 //! **Failures** (exit code 1, `Error::Run{stage: "compaction"}`, with the step): those of
 //! [`super::sim`], a target above the jamming density (the walls held for
 //! [`JAM_HOLD_STEPS`] steps and the overlap still above the transient limit, or, at the target, not falling
@@ -225,6 +234,12 @@ pub struct CompactionParams {
     /// SIGINT write one whatever it says (see the guide, "Checkpoints").
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub checkpoint_every_steps: Option<i64>,
+    /// Set every particle at rest when the compression ends and at every check of the hold, every 10 steps
+    /// (default false: the hold waits for the compression's motion to damp out at `linear_damping`). True
+    /// shortens the hold to the few steps that bring the overlaps within `max_overlap`; more pairs end in
+    /// contact (see the guide, "The hold").
+    #[serde(default)]
+    pub hold_from_rest: bool,
 }
 
 fn default_initial_fraction() -> f64 {
@@ -281,6 +296,7 @@ impl Method for Compaction {
             "compaction_friction",
             "agitation",
             "checkpoint_every_steps",
+            "hold_from_rest",
         ]);
         k
     }
@@ -888,7 +904,13 @@ fn compact_checkpointed(
     }
     let nominal = nominal.ceil() as u64;
     let max_compress_steps = nominal.saturating_mul(20).saturating_add(10_000);
-    let progress = Progress::new("compaction", nominal + 100);
+    // The hold: about 100 steps of damping (72–93 measured), one check from rest.
+    let expected_hold = if settings.hold_from_rest {
+        CHECK_EVERY
+    } else {
+        100
+    };
+    let progress = Progress::new("compaction", nominal + expected_hold);
     progress.start_at(step);
     let offset = [h_target; 3];
     let final_diag = loop {
@@ -1063,6 +1085,9 @@ fn compact_checkpointed(
                                 jam = Some(diag.volume_fraction);
                                 hold_start = Some(step);
                                 compress_time = started.elapsed().as_secs_f64();
+                                if settings.hold_from_rest {
+                                    sim.quench();
+                                }
                                 best = (worst, step);
                                 continue;
                             }
@@ -1093,6 +1118,9 @@ fn compact_checkpointed(
                 if reached {
                     hold_start = Some(step);
                     compress_time = started.elapsed().as_secs_f64();
+                    if settings.hold_from_rest {
+                        sim.quench();
+                    }
                     if friction_now > 0.0 && worst > settings.dynamics.max_overlap {
                         // Overlaps a frictional hold cannot undo: relax them without friction first
                         // (the friction of the hold comes back once they are within tolerance).
@@ -1189,6 +1217,9 @@ fn compact_checkpointed(
                             settings.dynamics.max_overlap
                         ),
                     ));
+                }
+                if settings.hold_from_rest && step.is_multiple_of(CHECK_EVERY) {
+                    sim.quench();
                 }
             }
         }
@@ -1735,6 +1766,26 @@ mod tests {
         // Walls loosen a box of a few grains; the bulk of such ellipsoids jams near 0.7 (Donev et al. 2004).
         assert!((0.55..0.78).contains(&j.phi_j), "{j:?}");
         assert!(j.coordination > 4.0, "{j:?}");
+    }
+
+    #[test]
+    fn a_hold_from_rest_is_a_tenth_as_long_after_the_same_compression() {
+        let d = mild(200);
+        let (damped, _) = compact_ok(&d, 0.5, &tuned());
+        let s = with(|p| p.hold_from_rest = true);
+        let (rest, _) = compact_ok(&d, 0.5, &s);
+        let m = |r: &DynamicRun, k: &str| r.manifest[k].as_u64().unwrap();
+        assert_eq!(
+            m(&rest, "steps_compression"),
+            m(&damped, "steps_compression")
+        );
+        assert!(
+            10 * m(&rest, "steps_hold") < m(&damped, "steps_hold"),
+            "{} {}",
+            rest.manifest,
+            damped.manifest
+        );
+        assert_eq!(rest.manifest["settings"]["hold_from_rest"], true);
     }
 
     #[test]

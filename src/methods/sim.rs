@@ -38,7 +38,9 @@
 //! the walls, a non-finite position or velocity, a time step [`MAX_DT_HALVINGS`] halvings below the scene's dt
 //! that is still too long (the halvings since the last return to the scene's dt count, not those of the whole
 //! run, which go to the manifest as `dt_halvings`: a long run with many brief speed-ups is not unstable). Rapier runs
-//! serially, so the result is the same for any `--threads`.
+//! serially, so the result is the same for any `--threads`; a build with the `parallel` feature runs its
+//! pipeline on the `--threads` pool and ends with the same bytes (the manifest's `switched_off` then leaves
+//! the parallel solver out).
 //!
 //! **Convex grains** ([`Sim::with_grains`], a packing whose [`Packing::grains`] is set): each particle is a
 //! rapier convex-hull collider of its body-frame vertices scaled by 2r (single precision), on a body placed
@@ -1471,8 +1473,10 @@ pub(super) fn switched_off(settings: &Dynamics, lock: bool) -> Vec<String> {
     let mut off = vec![
         "CCD (max|v|·dt ≤ r_min/2 is kept by halving dt)".to_string(),
         "sleeping".to_string(),
-        "rapier's parallel solver (serial: same result for any --threads)".to_string(),
     ];
+    if !cfg!(feature = "parallel") {
+        off.push("rapier's parallel solver (serial: same result for any --threads)".to_string());
+    }
     if lock {
         off.push("rotations (friction 0: locked, no angular velocity)".into());
     }

@@ -15,8 +15,9 @@
 //! T = T₀ (N/10⁴)^e, with T₀ = 6.4 s, e = 1.36 under the default schedule (the steps grow as N^0.27,
 //! their cost as N^1.10) and T₀ = 7.7 s, e = 1.20 under `shrink_rate = "adaptive-strain"` (the steps stay
 //! near 350; a step costs more, the compression reaching the dense, contact-rich states sooner). Convex
-//! grains take [`GRAIN_FACTOR`] times as long. A `parallel` build on two or more threads divides T by
-//! its measured speed-up ([`parallel_speedup`]).
+//! grains take [`GRAIN_FACTOR`] times as long, and `hold_from_rest = true` [`HOLD_FROM_REST_FACTOR`]
+//! times. A `parallel` build on two or more threads divides T by its measured speed-up
+//! ([`parallel_speedup`]).
 
 use crate::base::error::Result;
 use crate::geometry::packing::Sphere;
@@ -56,6 +57,12 @@ const STRAIN_EXPONENT: f64 = 1.20;
 /// How much longer convex grains take than spheres of the same sizes: `scenes/shape-speed.toml` (10⁴ PCA
 /// particles to w/c 0.4, the default `"cement"` grains), 37.6–39.1 s against 7.8 s of CPU, serial.
 pub const GRAIN_FACTOR: f64 = 4.9;
+/// How much of the time remains with `hold_from_rest = true`, whose hold takes 2–3 steps instead of the
+/// 72–93 that wait for the compression's motion to damp out (among the densest steps), measured
+/// 2026-12-22: 0.64–0.70 for 10⁴ PCA particles to w/c 0.3 (three pairs of runs side by side, 9.6–10.7 s
+/// against 13.7–16.5 s), 0.77 for 10⁶ under the strain schedule (the same compression, 938–1,057 s, and
+/// a hold and export of 13 s against 332 s).
+pub const HOLD_FROM_REST_FACTOR: f64 = 0.72;
 /// Runs estimated to take longer than this are refused without `--force`, seconds (two days).
 const MAX_TIME_S: f64 = 2.0 * 86_400.0;
 /// Diameters sampled to estimate the box volume (the sample is deterministic; its mean volume converges).
@@ -121,13 +128,16 @@ pub fn estimate(l: &LoadedScene, only: Option<&[&str]>) -> Result<Option<Estimat
         }
     }
     let strain = params.get("shrink_rate").and_then(toml::Value::as_str) == Some("adaptive-strain");
+    let hold_from_rest = params.get("hold_from_rest").and_then(toml::Value::as_bool) == Some(true);
     let threads = if cfg!(feature = "parallel") {
         rayon::current_num_threads()
     } else {
         1
     };
     let pack_time_s = (method.name() == "compaction")
-        .then(|| compaction_time_s(n, strain, l.grain_shape().is_some(), threads));
+        .then(|| {
+            compaction_time_s(n, strain, l.grain_shape().is_some(), hold_from_rest, threads)
+        });
     Ok(Some(Estimate {
         particles: n,
         memory_mib: BASE_MIB + (bytes + voxel_bytes) / (1024.0 * 1024.0),
@@ -137,9 +147,15 @@ pub fn estimate(l: &LoadedScene, only: Option<&[&str]>) -> Result<Option<Estimat
 }
 
 /// The estimated wall time of a compaction of `n` particles (s; see the module documentation): under the
-/// strain schedule or the default one, of convex grains or spheres, by rapier on `threads` threads (1:
-/// the serial build).
-pub fn compaction_time_s(n: usize, strain: bool, grains: bool, threads: usize) -> f64 {
+/// strain schedule or the default one, of convex grains or spheres, with the hold from rest or the
+/// default one, by rapier on `threads` threads (1: the serial build).
+pub fn compaction_time_s(
+    n: usize,
+    strain: bool,
+    grains: bool,
+    hold_from_rest: bool,
+    threads: usize,
+) -> f64 {
     let x = n as f64 / 1e4;
     let serial = if strain {
         STRAIN_S_AT_10K * x.powf(STRAIN_EXPONENT)
@@ -148,6 +164,11 @@ pub fn compaction_time_s(n: usize, strain: bool, grains: bool, threads: usize) -
     };
     let serial = if grains {
         serial * GRAIN_FACTOR
+    } else {
+        serial
+    };
+    let serial = if hold_from_rest {
+        serial * HOLD_FROM_REST_FACTOR
     } else {
         serial
     };
@@ -296,7 +317,7 @@ mod tests {
                 "mix.water_cement=0.3",
             ]);
             let e = estimate(&l, Some(&["pack"])).unwrap().unwrap();
-            let t = compaction_time_s(n, false, false, 1);
+            let t = compaction_time_s(n, false, false, false, 1);
             if !cfg!(feature = "parallel") {
                 assert_eq!(e.pack_time_s, Some(t));
             }
@@ -327,28 +348,35 @@ mod tests {
 
     #[test]
     fn the_strain_schedule_the_parallel_build_and_grains_are_estimated_within_20_percent() {
-        // (particles, strain schedule, grains, threads, measured wall time s): the strain schedule
-        // serial at 10⁴ and 10⁵ (the module's T₀ and the default's 158 s less 34 %), the parallel build
-        // at 10⁶ (1,241 s, 2026-12-22, the same bytes as the serial run), convex grains serial
-        // (37.6–39.1 s CPU) and parallel (25.2 and 29.1 s).
+        // (particles, strain schedule, grains, hold from rest, threads, measured wall time s): the
+        // strain schedule serial at 10⁴ and 10⁵ (the module's T₀ and the default's 158 s less 34 %), the
+        // parallel build at 10⁶ (1,241 s, 2026-12-22, the same bytes as the serial run; 951 s with the
+        // hold from rest), convex grains serial (37.6–39.1 s CPU) and parallel (25.2 and 29.1 s).
         let measured = [
-            (10_000, true, false, 1, 7.7),
-            (100_000, true, false, 1, 104.0),
-            (1_000_000, true, false, 2, 1241.0),
-            (10_000, true, true, 1, 38.2),
-            (10_000, true, true, 2, 27.2),
+            (10_000, true, false, false, 1, 7.7),
+            (100_000, true, false, false, 1, 104.0),
+            (1_000_000, true, false, false, 2, 1241.0),
+            (1_000_000, true, false, true, 2, 951.0),
+            (10_000, true, true, false, 1, 38.2),
+            (10_000, true, true, false, 2, 27.2),
         ];
-        for (n, strain, grains, threads, seconds) in measured {
-            let t = compaction_time_s(n, strain, grains, threads);
+        for (n, strain, grains, rest, threads, seconds) in measured {
+            let t = compaction_time_s(n, strain, grains, rest, threads);
             assert!(
                 (t / seconds - 1.0).abs() < 0.2,
-                "{n} (strain {strain}, grains {grains}, {threads} threads): {t} s against {seconds} s"
+                "{n} (strain {strain}, grains {grains}, hold from rest {rest}, {threads} threads): {t} s against {seconds} s"
             );
         }
+        // The hold from rest, side by side at 10⁴ (the default schedule, three pairs): 0.64–0.70 of the
+        // default hold's time.
+        let rest = compaction_time_s(10_000, false, false, true, 1)
+            / compaction_time_s(10_000, false, false, false, 1);
+        assert!((0.64..=0.77).contains(&rest), "{rest}");
         // At 40,000 spheres the parallel build took 53.0 and 66.7 s against the serial 83.4 and 94.3 s
         // (side by side on a slow day: the ratio is what carries over).
         let ratio =
-            compaction_time_s(40_000, false, false, 1) / compaction_time_s(40_000, false, false, 2);
+            compaction_time_s(40_000, false, false, false, 1)
+            / compaction_time_s(40_000, false, false, false, 2);
         assert!((1.35..=1.57).contains(&ratio), "{ratio}");
         // The scene key picks the model: a million under the strain schedule is estimated at a third of
         // the default's time.
@@ -358,7 +386,19 @@ mod tests {
             "pack.shrink_rate=\"adaptive-strain\"",
         ]);
         let e = estimate(&l, Some(&["pack"])).unwrap().unwrap();
-        let default = compaction_time_s(1_000_000, false, false, 1);
+        let default = compaction_time_s(1_000_000, false, false, false, 1);
         assert!(e.pack_time_s.unwrap() < 0.6 * default, "{e:?}");
+        // And the hold from rest shortens it.
+        let l = with(&[
+            "pack.method=compaction",
+            "mix.particles=1000000",
+            "pack.shrink_rate=\"adaptive-strain\"",
+            "pack.hold_from_rest=true",
+        ]);
+        let rest = estimate(&l, Some(&["pack"])).unwrap().unwrap();
+        assert!(
+            (rest.pack_time_s.unwrap() / e.pack_time_s.unwrap() - HOLD_FROM_REST_FACTOR).abs() < 1e-12,
+            "{rest:?} {e:?}"
+        );
     }
 }
