@@ -134,10 +134,15 @@ pub fn estimate(l: &LoadedScene, only: Option<&[&str]>) -> Result<Option<Estimat
     } else {
         1
     };
-    let pack_time_s = (method.name() == "compaction")
-        .then(|| {
-            compaction_time_s(n, strain, l.grain_shape().is_some(), hold_from_rest, threads)
-        });
+    let pack_time_s = (method.name() == "compaction").then(|| {
+        compaction_time_s(
+            n,
+            strain,
+            l.grain_shape().is_some(),
+            hold_from_rest,
+            threads,
+        )
+    });
     Ok(Some(Estimate {
         particles: n,
         memory_mib: BASE_MIB + (bytes + voxel_bytes) / (1024.0 * 1024.0),
@@ -374,8 +379,7 @@ mod tests {
         assert!((0.64..=0.77).contains(&rest), "{rest}");
         // At 40,000 spheres the parallel build took 53.0 and 66.7 s against the serial 83.4 and 94.3 s
         // (side by side on a slow day: the ratio is what carries over).
-        let ratio =
-            compaction_time_s(40_000, false, false, false, 1)
+        let ratio = compaction_time_s(40_000, false, false, false, 1)
             / compaction_time_s(40_000, false, false, false, 2);
         assert!((1.35..=1.57).contains(&ratio), "{ratio}");
         // The scene key picks the model: a million under the strain schedule is estimated at a third of
@@ -397,7 +401,8 @@ mod tests {
         ]);
         let rest = estimate(&l, Some(&["pack"])).unwrap().unwrap();
         assert!(
-            (rest.pack_time_s.unwrap() / e.pack_time_s.unwrap() - HOLD_FROM_REST_FACTOR).abs() < 1e-12,
+            (rest.pack_time_s.unwrap() / e.pack_time_s.unwrap() - HOLD_FROM_REST_FACTOR).abs()
+                < 1e-12,
             "{rest:?} {e:?}"
         );
     }
