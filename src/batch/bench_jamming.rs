@@ -246,6 +246,7 @@ fn plot(out: &Path, frictions: &[f64], runs: &[Run]) -> Result<()> {
                 points: points.iter().map(|&(x, y, _)| (x, y)).collect(),
                 band: points.iter().map(|&(x, y, e)| (x, y - e, y + e)).collect(),
                 dashed: false,
+                colour: None,
             },
             Series {
                 label: "literature band (middle and range)".into(),
@@ -255,6 +256,7 @@ fn plot(out: &Path, frictions: &[f64], runs: &[Run]) -> Result<()> {
                     .collect(),
                 band: BANDS.to_vec(),
                 dashed: true,
+                colour: None,
             },
         ],
         ..Chart::default()

@@ -628,6 +628,7 @@ fn series(label: String, points: &[(f64, f64, f64)]) -> Series {
             .map(|p| (p.0, (p.1 - p.2).max(floor), p.1 + p.2))
             .collect(),
         dashed: false,
+        colour: None,
     }
 }
 
@@ -712,15 +713,21 @@ fn plot_profiles(
                     (Some(x), Some(y)) => x.total_cmp(&y),
                     _ => std::cmp::Ordering::Equal,
                 });
+                // A case keeps its colour in every chart, also where other cases have no curve (P2,
+                // which spheres lack).
                 let series: Vec<Series> = cases
                     .iter()
-                    .filter_map(|&c| {
+                    .enumerate()
+                    .filter_map(|(i, &c)| {
                         let pts = points(table(c, spec.table)?, spec.x, q, spec.filter)?;
                         let value = study
                             .case_values(c)
                             .get(k)
                             .map_or("all".into(), |v| display_value(v));
-                        Some(series(format!("{key} = {value}"), &pts))
+                        Some(Series {
+                            colour: Some(i),
+                            ..series(format!("{key} = {value}"), &pts)
+                        })
                     })
                     .collect();
                 if series.is_empty() {

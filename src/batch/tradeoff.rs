@@ -666,6 +666,7 @@ fn write_plot(png: &Path, svg: &Path, rows: &[TradeoffRow], run: &str) -> Result
             points,
             band: Vec::new(),
             dashed: false,
+            colour: None,
         })
     };
     let mut series: Vec<Series> = metrics

@@ -52,6 +52,9 @@ pub struct Series {
     /// Drawn dashed: a series of another kind than the solid ones (its label says which), or one drawn
     /// over a solid one it would hide under.
     pub dashed: bool,
+    /// Its place in the palette (None: its place in the chart), so that a curve keeps its colour across
+    /// the charts of a study when one of them lacks some of the curves.
+    pub colour: Option<usize>,
 }
 
 /// A line chart.
@@ -460,7 +463,7 @@ fn draw<DB: DrawingBackend>(
         .filter(|(_, s)| !s.label.is_empty())
         .map(|(i, s)| {
             let key = Key::Line {
-                colour: palette(i),
+                colour: palette(s.colour.unwrap_or(i)),
                 dashed: s.dashed,
                 marker: !s.points.is_empty() && s.points.len() <= MARKERS_UP_TO,
                 band: !s.band.is_empty(),
@@ -584,7 +587,7 @@ fn draw<DB: DrawingBackend>(
         .chain((0..chart.series.len()).filter(|&i| chart.series[i].dashed));
     for i in order {
         let s = &chart.series[i];
-        let colour = palette(i);
+        let colour = palette(s.colour.unwrap_or(i));
         if !s.band.is_empty() {
             let upper = s.band.iter().map(|b| (b.0, b.2.clamp(y0, y1)));
             let lower = s.band.iter().rev().map(|b| (b.0, b.1.clamp(y0, y1)));
@@ -743,6 +746,7 @@ mod tests {
                 points: vec![(-0.3, 0.0), (1.0, 1.0), (2.0, f64::NAN)],
                 band: vec![(0.0, -0.1, 0.1), (1.0, 0.9, 1.1)],
                 dashed: true,
+                colour: None,
             }],
             reference_y: Some((1.0, "bulk".into())),
             reference_band: Some((0.95, 1.05, "1 ± 0.05".into())),
@@ -785,6 +789,40 @@ mod tests {
             ),
             None
         );
+    }
+
+    #[test]
+    fn a_series_keeps_its_palette_place_when_the_curves_before_it_are_missing() {
+        let dir = tempfile::tempdir().unwrap();
+        let hex = |c: RGBColor| format!("#{:02X}{:02X}{:02X}", c.0, c.1, c.2);
+        let svg_of = |colour: Option<usize>| {
+            let chart = Chart {
+                title: "P2".into(),
+                run: "shape study".into(),
+                x_label: "distance (µm)".into(),
+                y_label: "P2".into(),
+                series: vec![Series {
+                    label: "shape = ellipsoid".into(),
+                    points: vec![(0.0, 0.3), (1.0, 0.1), (2.0, 0.0)],
+                    band: vec![],
+                    dashed: false,
+                    colour,
+                }],
+                reference_y: None,
+                reference_band: None,
+                y_range: None,
+                x_log10_unit: None,
+                x_marks: vec![],
+            };
+            let svg = dir.path().join("c.svg");
+            line_chart(&chart, &dir.path().join("c.png"), Some(&svg)).unwrap();
+            std::fs::read_to_string(&svg).unwrap().to_uppercase()
+        };
+        // Alone in its chart it takes the first colour, unless it is told its place (the third case).
+        let first = svg_of(None);
+        assert!(first.contains(&hex(palette(0))) && !first.contains(&hex(palette(2))));
+        let third = svg_of(Some(2));
+        assert!(third.contains(&hex(palette(2))) && !third.contains(&hex(palette(0))));
     }
 
     type Rect = (i32, i32, i32, i32);

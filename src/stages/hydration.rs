@@ -693,6 +693,7 @@ fn plot_alpha(ctx: &RunContext, rows: &[HydrationRow], ceiling: f64) -> Result<(
             .collect(),
         band: Vec::new(),
         dashed: false,
+        colour: None,
     };
     let chart = Chart {
         title: "Degree of hydration α(t) and mean ω1".into(),
@@ -742,6 +743,7 @@ fn plot_profiles(ctx: &RunContext, snapshots: &[Snapshot], space: &ProfileSpace)
                     .collect(),
                 band: Vec::new(),
                 dashed: i >= 7,
+                colour: None,
             })
             .collect();
         let chart = Chart {
@@ -797,6 +799,7 @@ fn plot_itz(ctx: &RunContext, itz: &[ItzRow], fresh: Option<f64>) -> Result<()> 
                 points,
                 band: Vec::new(),
                 dashed: false,
+                colour: None,
             }
         })
         .collect();

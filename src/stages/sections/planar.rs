@@ -356,6 +356,7 @@ fn series(label: &str, rows: &[SectionRow], f: impl Fn(&SectionRow) -> Option<f6
             .collect(),
         band: Vec::new(),
         dashed: false,
+        colour: None,
     }
 }
 

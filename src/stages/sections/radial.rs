@@ -317,6 +317,7 @@ fn series(label: &str, rows: &[Shell], f: impl Fn(&Shell) -> Option<f64>) -> Ser
             .collect(),
         band: Vec::new(),
         dashed: false,
+        colour: None,
     }
 }
 
@@ -341,6 +342,7 @@ fn histogram(label: &str, values: &[f64], width: f64) -> Series {
         points,
         band: Vec::new(),
         dashed: false,
+        colour: None,
     }
 }
 
