@@ -92,7 +92,7 @@
 //! by default while the compression's motion damps out at `linear_damping` (K × e^(−2c·dt) a step: 72–93
 //! steps for PCA at w/c 0.3). `hold_from_rest = true` sets every particle at rest ([`Sim::quench`]) when
 //! the walls stop and at every check of the hold after, so the hold waits only for the solver to relax the
-//! overlaps (2–3 steps for PCA at w/c 0.3): φ, the V_V and λ⁻³ profiles are unchanged within a twentieth of
+//! overlaps (2–3 steps for PCA at w/c 0.3): φ, the V_V and λ⁻³ profiles are unchanged within a sixteenth of
 //! the scatter between replicates, and 3.4 × as many pairs end within the contact tolerance (the guide,
 //! "The hold", measured at 10⁵).
 //!

@@ -355,7 +355,7 @@ mod tests {
     fn the_strain_schedule_the_parallel_build_and_grains_are_estimated_within_20_percent() {
         // (particles, strain schedule, grains, hold from rest, threads, measured wall time s): the
         // strain schedule serial at 10⁴ and 10⁵ (the module's T₀ and the default's 158 s less 34 %), the
-        // parallel build at 10⁶ (1,241 s, 2026-12-22, the same bytes as the serial run; 951 s with the
+        // parallel build at 10⁶ (1,241 s, 2026-12-22, the same bytes as the serial run; 951 and 937 s with the
         // hold from rest), convex grains serial (37.6–39.1 s CPU) and parallel (25.2 and 29.1 s).
         let measured = [
             (10_000, true, false, false, 1, 7.7),
